@@ -128,14 +128,16 @@ def test_guard_accepts_a_benign_run():
 
 # (inf in x is left out: the wall clamp legitimately maps it back onto the wall, and a step
 # can only produce an infinite position from an infinite velocity, which is covered)
+@pytest.mark.parametrize("solver", ("muller2003", "wcsph", "dfsph"))
 @pytest.mark.parametrize("field,bad", (("x", np.nan), ("v", np.nan), ("v", np.inf)))
-def test_non_finite_input_is_caught(field, bad):
+def test_non_finite_input_is_caught(field, bad, solver):
     """A NaN/inf in the state must stop the run, not propagate silently (guard.py: 'non-finite values').
 
     Regression: the fused force pass tested math.isfinite() under fastmath {nsz, reassoc},
-    which LLVM folds to True.
+    which LLVM folds to True. The pressure solvers count in their advection kernel
+    (sph_passes.advect_pass), on the stored bits.
     """
-    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=0.04)
+    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=0.04, solver=solver)
     getattr(sim.state, field)[0, 0] = bad
     with pytest.raises(sphfluid.UnstableSimulation):
         sim.run(steps=5)
@@ -161,3 +163,27 @@ def test_run_continues_from_the_last_good_state_after_fixing_the_parameter(stiff
     # one small step from the last good state: nobody moved more than guard_cfl * h
     moved = np.abs(stiff_sim.state.by_id().x - before.x).max()
     assert moved <= stiff_sim.params.guard_cfl * stiff_sim.params.support_radius
+
+
+@pytest.mark.parametrize("contiguous", (True, False))
+def test_advect_pass_counts_non_finite_rows(contiguous):
+    """advect_pass counts rows of x_out or v with a NaN or inf, in the kernel (contiguous arrays,
+    bit test) or with NumPy (other layouts), and the two agree with an independent count."""
+    from sphfluid.boundary.geometry import Geometry  # noqa: PLC0415
+    from sphfluid.physics.sph_passes import advect_pass  # noqa: PLC0415
+
+    rng = np.random.default_rng(3)
+    n = 4000  # above parallel.SERIAL_BELOW: both threads' counts are summed
+    x = rng.uniform(0.2, 0.8, (n, 3))
+    v = rng.normal(0.0, 1.0, (n, 3))
+    v[10, 1] = np.nan
+    v[2500, 2] = np.inf
+    x[3999, 0] = np.nan
+    if not contiguous:
+        v = np.asfortranarray(v)
+    x_out = np.zeros_like(x)
+    geometry = Geometry(np.zeros(3), np.ones(3))
+    expected = int((~np.isfinite(x + 0.01 * v)).any(axis=1).sum())
+    _, bad, _ = advect_pass(x, v, 0.01, np.zeros(3), geometry, 1.0, x_out)
+    assert expected == 3
+    assert bad == expected

@@ -363,17 +363,27 @@ def advect_pass(x, v, dt, period, geometry, restitution, x_out):
     job the clamp count stays 0; the tests check that.
     """
     g = geometry
+    # the kernel tests the stored bits of x_out and v (views of the same memory); for an array
+    # that is not contiguous it gets a one-row dummy and NumPy counts afterwards
+    in_kernel = x_out.flags.c_contiguous and v.flags.c_contiguous
+    x_bits = x_out.view(np.int64) if in_kernel else _NO_BITS
+    v_bits = v.view(np.int64) if in_kernel else _NO_BITS
     parts = parallel.run(_advect_range, x.shape[0], x, v, dt, period, g.lower, g.upper, g.planes, g.poly_start,
-                         g.spheres, restitution, x_out)
-    # non-finite values are counted in NumPy: under fast-math an in-kernel isfinite() folds to true
-    return max(p[0] for p in parts), count_non_finite(x_out, v), sum(p[1] for p in parts)
+                         g.spheres, restitution, x_out, in_kernel, x_bits, v_bits)
+    bad = sum(p[2] for p in parts) if in_kernel else count_non_finite(x_out, v)
+    return max(p[0] for p in parts), bad, sum(p[1] for p in parts)
+
+
+_NO_BITS = np.zeros((1, 3), dtype=np.int64)
 
 
 @nb.njit(nogil=True, fastmath=SAFE_FASTMATH, cache=True)
-def _advect_range(x, v, dt, period, lower, upper, planes, poly_start, spheres, restitution, x_out, start, stop):
+def _advect_range(x, v, dt, period, lower, upper, planes, poly_start, spheres, restitution, x_out, check, x_bits,
+                  v_bits, start, stop):
     dim = x.shape[1]
     vmax2 = 0.0
     clamped = 0
+    bad = 0
     for i in range(start, stop):
         for d in range(dim):
             xd = x[i, d] + dt * v[i, d]
@@ -389,12 +399,23 @@ def _advect_range(x, v, dt, period, lower, upper, planes, poly_start, spheres, r
             moved = moved or (x_out[i, 2] != y2)
         if moved:
             clamped += 1
+        # non-finite test on the stored bits (an all-ones exponent is inf or NaN), as in
+        # physics/forces.py: fast-math may fold a floating-point isfinite() to true, and a
+        # separate NumPy pass cost 2.6 ms a call (3D, 64k particles)
+        if check:
+            finite = True
+            for d in range(dim):
+                if ((x_bits[i, d] >> 52) & 0x7FF) == 0x7FF or ((v_bits[i, d] >> 52) & 0x7FF) == 0x7FF:
+                    finite = False
+            if not finite:
+                bad += 1
+                continue
         s = 0.0
         for d in range(dim):
             s += v[i, d] * v[i, d]
         if s > vmax2:
             vmax2 = s
-    return vmax2, clamped
+    return vmax2, clamped, bad
 
 
 # --- small helpers ----------------------------------------------------------------------------------

@@ -40,7 +40,7 @@ from ..physics.csf import colour_gradient_pass, curvature_pass, force_pass
 from ..physics.kernels_cubic import CUBIC, WENDLAND, SplineKernel, adhesion_norm, cohesion_moment, cohesion_norm
 from ..physics.sph_passes import (advect_pass, boundary_density_pass, density_pass, max_speed, nonpressure_pass,
                                   normals_pass)
-from .base import Solver, StepStats, count_non_finite, density_errors, gravity3, guard_check
+from .base import Solver, StepStats, density_errors, gravity3, guard_check
 
 PARTICLE_SOLVERS = ("wcsph", "pcisph", "dfsph")
 
@@ -284,9 +284,10 @@ class ParticleSolver(Solver):
         """
         x_new = self.scratch("x", state.x)
         x_from = state.x if x_from is None else x_from
-        vmax2, _, clamped = advect_pass(x_from, v_new, dt, self.period, self.geometry, params.restitution, x_new)
+        vmax2, non_finite, clamped = advect_pass(x_from, v_new, dt, self.period, self.geometry, params.restitution,
+                                                 x_new)
         stats.max_speed = math.sqrt(vmax2)
-        stats.non_finite = count_non_finite(x_new, v_new)
+        stats.non_finite = non_finite
         stats.extra["clamped"] = int(clamped)
         emax, eavg = density_errors(rho, params.rest_density)
         stats.density_error_max = emax
@@ -307,7 +308,7 @@ class ParticleSolver(Solver):
         g = float(np.linalg.norm(gravity3(params)))
         vmax = max_speed(state.v) + g * params.time_step
         dt = params.time_step
-        if vmax > 0.0:
+        if vmax > 0.0 and math.isfinite(vmax):  # a non-finite speed is the guard's to report, not a zero step
             dt = min(dt, params.cfl_number * h / vmax)
         nu = params.viscosity / params.rest_density
         if nu > 0.0:
