@@ -82,7 +82,7 @@ def _sort(x, lo, inv_cell, dims_inner, strides, cell_id, cell_start, cell_partic
 
 # no fastmath: the r^2 < h^2 test must round exactly as the brute-force reference does
 @nb.njit(nogil=True, cache=True)
-def _build_lists(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, start, stop):
+def _build_lists(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag, start, stop):
     """Fill nbr/nbr_count for sorted slots [start, stop); return the largest count (>= width: overflow).
 
     ``xs`` holds the positions in cell order (xs[s] = x[cell_particles[s]]), and the three
@@ -90,7 +90,7 @@ def _build_lists(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, 
     each row's candidates are one contiguous slot range: 3 (2D) or 9 (3D) streaming
     loops instead of 9 or 27 scattered ones.
     """
-    dim = xs.shape[1]
+    dim = dim_tag.ndim  # a compile-time constant: see NeighborGrid.dim_tag
     last = nbr.shape[1] - 1
     n_rows = row_offsets.shape[0]
     worst = 0
@@ -165,6 +165,14 @@ class NeighborGrid:
         self.cell_id = np.zeros(0, dtype=np.int64)
         self.cell_particles = np.zeros(0, dtype=np.int64)
         self.generation = 0  # counts list rebuilds, so a solver can tell its fused results are current
+        # an array whose number of axes is the dimension: _build_lists reads dim = dim_tag.ndim,
+        # which Numba knows when it compiles, so its 2D and 3D versions are compiled apart without
+        # the "if dim == 3" tests in the innermost loop (x.shape[1] is known only at run time).
+        # Measured on one thread, the same process, alternated with the x.shape[1] version: 2D
+        # dam break, 10k particles, 1.13 -> 0.99 ms (step 300) and 1.14 -> 1.05 ms (step 3000);
+        # 3D, 50k, 31.9 -> 28.5 ms; the DFSPH bench at t = 0.4 s (64k), 39.8 -> 34.9 ms. (The
+        # fused kernels of physics/density.py take it but measured faster without it.)
+        self.dim_tag = np.zeros((1,) * self.dim)
         self._xs = np.zeros((0, self.dim))
 
     def _ensure(self, n: int) -> None:
@@ -189,16 +197,16 @@ class NeighborGrid:
     def update_with(self, kernel, x: np.ndarray, *extra) -> list:
         """Rebuild with a custom list-building range kernel that also computes something per particle.
 
-        ``kernel(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, *extra,
-        start, stop)`` must fill the lists exactly as ``_build_lists`` does and return the
-        largest neighbour count first (alone or as the first item of a tuple); a solver uses
+        ``kernel(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag,
+        *extra, start, stop)`` (``dim_tag``: see ``__init__``) must fill the lists exactly as
+        ``_build_lists`` does and return the largest neighbour count first (alone or as the first item of a tuple); a solver uses
         this to fuse its first neighbour pass (e.g. density) into the search. Returns the
         per-thread results of the final (non-overflowing) pass.
         """
         self.sort(x)
         while True:
             parts = parallel.run(kernel, x.shape[0], self._xs, self.h * self.h, self.cell_id, self.cell_start,
-                                 self.cell_particles, self.row_offsets, self.nbr, self.nbr_count, *extra)
+                                 self.cell_particles, self.row_offsets, self.nbr, self.nbr_count, self.dim_tag, *extra)
             worst = max(q[0] if isinstance(q, tuple) else q for q in parts)
             # a full row counts as overflow: the branch-free search writes every candidate to the
             # next free slot, so the last slot of a full row may hold a rejected candidate

@@ -80,8 +80,10 @@ def lists_and_density_poly6(grid, x, mass, h, c_poly6, k, rho0, rho, p, negative
 # no fastmath: the r^2 < h^2 test must round exactly as neighbors._build_lists (and the
 # brute-force reference) does, so the lists are the same
 @nb.njit(nogil=True, cache=True)
-def _lists_density_range(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, mass, c_poly6,
-                         k, rho0, negative_factor, rho, p, start, stop):
+def _lists_density_range(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag, mass,
+                         c_poly6, k, rho0, negative_factor, rho, p, start, stop):
+    # dim_tag (neighbors.NeighborGrid) unused: with dim a compile-time constant these two kernels ran
+    # 5 % faster (2D, branching) to 22 % slower (3D, branch-free), measured; x.shape[1] it stays
     dim = xs.shape[1]
     width = nbr.shape[1]
     n_rows = row_offsets.shape[0]
@@ -133,8 +135,8 @@ def _lists_density_range(xs, h2, cell_id, cell_start, cell_particles, row_offset
 # no fastmath, and the density summed in the same order with the same expression as
 # _lists_density_range: the two kernels give bitwise the same lists, rho and p
 @nb.njit(nogil=True, cache=True)
-def _lists_density_compact_range(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, mass,
-                                 c_poly6, k, rho0, negative_factor, rho, p, start, stop):
+def _lists_density_compact_range(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag,
+                                 mass, c_poly6, k, rho0, negative_factor, rho, p, start, stop):
     """:func:`_lists_density_range` with the branch-free search of neighbors._build_lists.
 
     Each candidate's r^2 goes to a per-thread buffer beside its list slot; the density then
@@ -144,6 +146,8 @@ def _lists_density_compact_range(xs, h2, cell_id, cell_start, cell_particles, ro
     coin flip that the branch mispredicts; the muller2003 solver times both now and then
     and uses the faster.
     """
+    # dim_tag (neighbors.NeighborGrid) unused: with dim a compile-time constant these two kernels ran
+    # 5 % faster (2D, branching) to 22 % slower (3D, branch-free), measured; x.shape[1] it stays
     dim = xs.shape[1]
     last = nbr.shape[1] - 1
     n_rows = row_offsets.shape[0]
