@@ -128,7 +128,7 @@ def test_guard_accepts_a_benign_run():
 
 # (inf in x is left out: the wall clamp legitimately maps it back onto the wall, and a step
 # can only produce an infinite position from an infinite velocity, which is covered)
-@pytest.mark.parametrize("solver", ("muller2003", "wcsph", "dfsph"))
+@pytest.mark.parametrize("solver", ("muller2003", "wcsph", "pcisph", "dfsph"))
 @pytest.mark.parametrize("field,bad", (("x", np.nan), ("v", np.nan), ("v", np.inf)))
 def test_non_finite_input_is_caught(field, bad, solver):
     """A NaN/inf in the state must stop the run, not propagate silently (guard.py: 'non-finite values').
