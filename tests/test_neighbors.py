@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import sphfluid
@@ -138,6 +138,30 @@ def test_pairs_straddling_a_border_at_just_under_h(h, lower, cells, k, nudge, ul
     x = np.array([[xi, lower + 0.5 * h], [xj, lower + 0.5 * h]])
     _, got = grid_sets([lower, lower], [upper, upper], h, x)
     assert got == brute_force_neighbors(x, h)
+
+
+@settings(max_examples=300, deadline=None)
+@given(h=st.one_of(st.sampled_from((0.1, 0.07, 1.0 / 3.0)), st.floats(0.01, 1.0)),
+       frac=st.tuples(*[st.sampled_from((0.0, 1e-12, 0.3, 0.5, 0.999999, 1.0))] * 3),
+       direction=st.tuples(*[st.floats(-1.0, 1.0)] * 3), ulps=st.integers(0, 3),
+       outside=st.sampled_from((0.0, -1e-9, 1e-9)))
+def test_3d_pairs_just_under_h_across_edges_and_corners(h, frac, direction, ulps, outside):
+    """The 3D search skips rows and end cells farther than h from the particle (_build_lists):
+    a pair just under h apart in any direction, from any offset in a cell (on its faces, edges
+    and corners included), possibly a hair outside the domain, must still be found."""
+    u = np.array(direction)
+    if np.linalg.norm(u) < 1e-3:
+        return
+    u /= np.linalg.norm(u)
+    lower = np.zeros(3)
+    upper = lower + 5 * h
+    xi = lower + (2 + np.array(frac)) * h
+    xj = xi + h * u
+    for _ in range(ulps):  # pull x_j back towards x_i by a few ulp per axis
+        xj = np.nextafter(xj, xi)
+    x = np.array([xi, xj, lower + outside, upper - outside])
+    _, got = grid_sets(lower, upper, h, x)
+    assert_same_neighbours(got, brute_force_neighbors(x, h), x, h)
 
 
 @pytest.mark.parametrize("dim", (2, 3))

@@ -82,17 +82,28 @@ def _sort(x, lo, inv_cell, dims_inner, strides, cell_id, cell_start, cell_partic
 
 # no fastmath: the r^2 < h^2 test must round exactly as the brute-force reference does
 @nb.njit(nogil=True, cache=True)
-def _build_lists(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag, start, stop):
+def _build_lists(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag, lo, cell,
+                 dims_inner, start, stop):
     """Fill nbr/nbr_count for sorted slots [start, stop); return the largest count (>= width: overflow).
 
     ``xs`` holds the positions in cell order (xs[s] = x[cell_particles[s]]), and the three
     cells (cx-1, cx, cx+1) of one row are adjacent in the x-fastest cell numbering, so
     each row's candidates are one contiguous slot range: 3 (2D) or 9 (3D) streaming
     loops instead of 9 or 27 scattered ones.
+
+    In 3D the rows, and the end cells of a row, that lie farther than h from the particle are
+    skipped (its offsets in its cell from ``lo``, ``cell`` and ``dims_inner`` as in :func:`_sort`;
+    row o is (dy, dz) = (o // 3 - 1, o % 3 - 1), NeighborGrid checks the numbering): about 24 %
+    fewer candidates for particles spread evenly over their cells, and the same lists in the
+    same order, since a skipped cell holds no neighbour. Measured on one thread, the same
+    process, alternated: 3D dam break, 50k particles, 28.2 -> 24.6 ms. In 2D, where it saves
+    ~10 % of the candidates, it was 17 % slower, and is not used.
     """
     dim = dim_tag.ndim  # a compile-time constant: see NeighborGrid.dim_tag
     last = nbr.shape[1] - 1
     n_rows = row_offsets.shape[0]
+    reach = h2 * (1.0 + 1e-9)  # a cell at least this far (squared) holds no neighbour; the margin covers round-off
+    inv_cell = 1.0 / cell
     worst = 0
     for s in range(start, stop):
         i = cell_particles[s]
@@ -100,10 +111,38 @@ def _build_lists(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, 
         x0 = xs[s, 0]
         x1 = xs[s, 1]
         x2 = xs[s, 2] if dim == 3 else 0.0
+        # 3D: the particle's offsets in the cell the sort put it in, clamped to [0, cell] (a particle
+        # just outside the domain sits in the edge cell; the clamp can only underestimate a distance)
+        f0 = f1 = f2 = 0.0
+        if dim == 3:
+            f0 = min(max(x0 - lo[0] - min(max(int((x0 - lo[0]) * inv_cell), 0), dims_inner[0] - 1) * cell, 0.0), cell)
+            f1 = min(max(x1 - lo[1] - min(max(int((x1 - lo[1]) * inv_cell), 0), dims_inner[1] - 1) * cell, 0.0), cell)
+            f2 = min(max(x2 - lo[2] - min(max(int((x2 - lo[2]) * inv_cell), 0), dims_inner[2] - 1) * cell, 0.0), cell)
+        g0 = cell - f0
         cnt = 0
         for o in range(n_rows):
             c = ci + row_offsets[o]
-            for t in range(cell_start[c - 1], cell_start[c + 2]):
+            first = c - 1
+            end = c + 2
+            if dim == 3:
+                dy = o // 3 - 1
+                dz = o % 3 - 1
+                perp = 0.0
+                if dy < 0:
+                    perp += f1 * f1
+                elif dy > 0:
+                    perp += (cell - f1) * (cell - f1)
+                if dz < 0:
+                    perp += f2 * f2
+                elif dz > 0:
+                    perp += (cell - f2) * (cell - f2)
+                if perp >= reach:
+                    continue
+                if perp + f0 * f0 >= reach:
+                    first = c
+                if perp + g0 * g0 >= reach:
+                    end = c + 1
+            for t in range(cell_start[first], cell_start[end]):
                 if t == s:
                     continue
                 d0 = x0 - xs[t, 0]
@@ -156,7 +195,11 @@ class NeighborGrid:
             raise ValueError(f"the neighbour grid would need {self.n_cells} cells; use a larger particle spacing")
         # offsets of the rows (dy, dz) around a cell; each row spans the cells cx-1..cx+1
         rows = np.stack(np.meshgrid(*([np.array([-1, 0, 1])] * (self.dim - 1)), indexing="ij"), -1)
-        self.row_offsets = (rows.reshape(-1, self.dim - 1) * strides[1:]).sum(axis=1).astype(np.int64)
+        rows = rows.reshape(-1, self.dim - 1)
+        self.row_offsets = (rows * strides[1:]).sum(axis=1).astype(np.int64)
+        if self.dim == 3:  # _build_lists takes row o to be (dy, dz) = (o // 3 - 1, o % 3 - 1)
+            o = np.arange(rows.shape[0])
+            assert np.array_equal(rows, np.stack([o // 3 - 1, o % 3 - 1], -1))
         self.cell_start = np.zeros(self.n_cells + 1, dtype=np.int64)
         # expected neighbours within h for spacing h/2: ~pi*4 (2D), ~4/3 pi*8 (3D); leave room for compression
         self.width = width or (48 if self.dim == 2 else 112)
@@ -192,7 +235,7 @@ class NeighborGrid:
 
     def update(self, x: np.ndarray) -> None:
         """Rebuild the cell list and the cached neighbour lists for positions x."""
-        self.update_with(_build_lists, x)
+        self.update_with(_build_lists, x, self.lower, self.cell, self.dims_inner)
 
     def update_with(self, kernel, x: np.ndarray, *extra) -> list:
         """Rebuild with a custom list-building range kernel that also computes something per particle.
