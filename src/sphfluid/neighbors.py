@@ -80,6 +80,39 @@ def _sort(x, lo, inv_cell, dims_inner, strides, cell_id, cell_start, cell_partic
             xs[slot, 2] = x[i, 2]
 
 
+@nb.njit(inline="always", cache=True)
+def cell_offsets(x0, x1, x2, lo, cell, inv_cell, dims_inner):
+    """A 3D position's offsets inside the cell :func:`_sort` put it in, clamped to [0, cell] (a
+    particle just outside the domain sits in the edge cell; the clamp only underestimates)."""
+    f0 = min(max(x0 - lo[0] - min(max(int((x0 - lo[0]) * inv_cell), 0), dims_inner[0] - 1) * cell, 0.0), cell)
+    f1 = min(max(x1 - lo[1] - min(max(int((x1 - lo[1]) * inv_cell), 0), dims_inner[1] - 1) * cell, 0.0), cell)
+    f2 = min(max(x2 - lo[2] - min(max(int((x2 - lo[2]) * inv_cell), 0), dims_inner[2] - 1) * cell, 0.0), cell)
+    return f0, f1, f2
+
+
+@nb.njit(inline="always", cache=True)
+def row_span(o, c, f0, f1, f2, cell, reach):
+    """(first, end): the cells first .. end - 1 of 3D row o (centre cell c) that can hold a particle
+    closer than sqrt(reach) to one at offsets (f0, f1, f2) in its cell; first == end: none. Row o
+    is (dy, dz) = (o // 3 - 1, o % 3 - 1) (NeighborGrid checks the numbering)."""
+    dy = o // 3 - 1
+    dz = o % 3 - 1
+    perp = 0.0
+    if dy < 0:
+        perp += f1 * f1
+    elif dy > 0:
+        perp += (cell - f1) * (cell - f1)
+    if dz < 0:
+        perp += f2 * f2
+    elif dz > 0:
+        perp += (cell - f2) * (cell - f2)
+    if perp >= reach:
+        return c, c
+    first = c if perp + f0 * f0 >= reach else c - 1
+    end = c + 1 if perp + (cell - f0) * (cell - f0) >= reach else c + 2
+    return first, end
+
+
 # no fastmath: the r^2 < h^2 test must round exactly as the brute-force reference does
 @nb.njit(nogil=True, cache=True)
 def _build_lists(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag, lo, cell,
@@ -111,37 +144,14 @@ def _build_lists(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, 
         x0 = xs[s, 0]
         x1 = xs[s, 1]
         x2 = xs[s, 2] if dim == 3 else 0.0
-        # 3D: the particle's offsets in the cell the sort put it in, clamped to [0, cell] (a particle
-        # just outside the domain sits in the edge cell; the clamp can only underestimate a distance)
-        f0 = f1 = f2 = 0.0
-        if dim == 3:
-            f0 = min(max(x0 - lo[0] - min(max(int((x0 - lo[0]) * inv_cell), 0), dims_inner[0] - 1) * cell, 0.0), cell)
-            f1 = min(max(x1 - lo[1] - min(max(int((x1 - lo[1]) * inv_cell), 0), dims_inner[1] - 1) * cell, 0.0), cell)
-            f2 = min(max(x2 - lo[2] - min(max(int((x2 - lo[2]) * inv_cell), 0), dims_inner[2] - 1) * cell, 0.0), cell)
-        g0 = cell - f0
+        f0, f1, f2 = cell_offsets(x0, x1, x2, lo, cell, inv_cell, dims_inner) if dim == 3 else (0.0, 0.0, 0.0)
         cnt = 0
         for o in range(n_rows):
             c = ci + row_offsets[o]
             first = c - 1
             end = c + 2
             if dim == 3:
-                dy = o // 3 - 1
-                dz = o % 3 - 1
-                perp = 0.0
-                if dy < 0:
-                    perp += f1 * f1
-                elif dy > 0:
-                    perp += (cell - f1) * (cell - f1)
-                if dz < 0:
-                    perp += f2 * f2
-                elif dz > 0:
-                    perp += (cell - f2) * (cell - f2)
-                if perp >= reach:
-                    continue
-                if perp + f0 * f0 >= reach:
-                    first = c
-                if perp + g0 * g0 >= reach:
-                    end = c + 1
+                first, end = row_span(o, c, f0, f1, f2, cell, reach)
             for t in range(cell_start[first], cell_start[end]):
                 if t == s:
                     continue
@@ -235,21 +245,23 @@ class NeighborGrid:
 
     def update(self, x: np.ndarray) -> None:
         """Rebuild the cell list and the cached neighbour lists for positions x."""
-        self.update_with(_build_lists, x, self.lower, self.cell, self.dims_inner)
+        self.update_with(_build_lists, x)
 
     def update_with(self, kernel, x: np.ndarray, *extra) -> list:
         """Rebuild with a custom list-building range kernel that also computes something per particle.
 
         ``kernel(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag,
-        *extra, start, stop)`` (``dim_tag``: see ``__init__``) must fill the lists exactly as
-        ``_build_lists`` does and return the largest neighbour count first (alone or as the first item of a tuple); a solver uses
+        lo, cell, dims_inner, *extra, start, stop)`` (``dim_tag``: see ``__init__``; the last three
+        for :func:`cell_offsets`) must fill the lists exactly as ``_build_lists`` does and return
+        the largest neighbour count first (alone or as the first item of a tuple); a solver uses
         this to fuse its first neighbour pass (e.g. density) into the search. Returns the
         per-thread results of the final (non-overflowing) pass.
         """
         self.sort(x)
         while True:
             parts = parallel.run(kernel, x.shape[0], self._xs, self.h * self.h, self.cell_id, self.cell_start,
-                                 self.cell_particles, self.row_offsets, self.nbr, self.nbr_count, self.dim_tag, *extra)
+                                 self.cell_particles, self.row_offsets, self.nbr, self.nbr_count, self.dim_tag,
+                                 self.lower, self.cell, self.dims_inner, *extra)
             worst = max(q[0] if isinstance(q, tuple) else q for q in parts)
             # a full row counts as overflow: the branch-free search writes every candidate to the
             # next free slot, so the last slot of a full row may hold a rejected candidate

@@ -80,10 +80,12 @@ def lists_and_density_poly6(grid, x, mass, h, c_poly6, k, rho0, rho, p, negative
 # no fastmath: the r^2 < h^2 test must round exactly as neighbors._build_lists (and the
 # brute-force reference) does, so the lists are the same
 @nb.njit(nogil=True, cache=True)
-def _lists_density_range(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag, mass,
-                         c_poly6, k, rho0, negative_factor, rho, p, start, stop):
-    # dim_tag (neighbors.NeighborGrid) unused: with dim a compile-time constant these two kernels ran
-    # 5 % faster (2D, branching) to 22 % slower (3D, branch-free), measured; x.shape[1] it stays
+def _lists_density_range(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag, lo,
+                         cell, dims_inner, mass, c_poly6, k, rho0, negative_factor, rho, p, start, stop):
+    # dim_tag, lo, cell, dims_inner (NeighborGrid.update_with) unused: with dim a compile-time
+    # constant these two kernels ran 5 % faster (2D, branching) to 22 % slower (3D, branch-free),
+    # and skipping the cells out of reach as neighbors._build_lists does gave -4 % (2D) to +6 %
+    # (3D, branch-free), 0 % for the branching one (measured, one thread); so neither
     dim = xs.shape[1]
     width = nbr.shape[1]
     n_rows = row_offsets.shape[0]
@@ -136,7 +138,8 @@ def _lists_density_range(xs, h2, cell_id, cell_start, cell_particles, row_offset
 # _lists_density_range: the two kernels give bitwise the same lists, rho and p
 @nb.njit(nogil=True, cache=True)
 def _lists_density_compact_range(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag,
-                                 mass, c_poly6, k, rho0, negative_factor, rho, p, start, stop):
+                                 lo, cell, dims_inner, mass, c_poly6, k, rho0, negative_factor, rho, p, start,
+                                 stop):
     """:func:`_lists_density_range` with the branch-free search of neighbors._build_lists.
 
     Each candidate's r^2 goes to a per-thread buffer beside its list slot; the density then
@@ -146,8 +149,7 @@ def _lists_density_compact_range(xs, h2, cell_id, cell_start, cell_particles, ro
     coin flip that the branch mispredicts; the muller2003 solver times both now and then
     and uses the faster.
     """
-    # dim_tag (neighbors.NeighborGrid) unused: with dim a compile-time constant these two kernels ran
-    # 5 % faster (2D, branching) to 22 % slower (3D, branch-free), measured; x.shape[1] it stays
+    # dim_tag, lo, cell, dims_inner unused (see _lists_density_range)
     dim = xs.shape[1]
     last = nbr.shape[1] - 1
     n_rows = row_offsets.shape[0]
