@@ -82,11 +82,12 @@ def lists_and_density_poly6(grid, x, mass, h, c_poly6, k, rho0, rho, p, negative
 @nb.njit(nogil=True, cache=True)
 def _lists_density_range(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag, lo,
                          cell, dims_inner, mass, c_poly6, k, rho0, negative_factor, rho, p, start, stop):
-    # dim_tag, lo, cell, dims_inner (NeighborGrid.update_with) unused: with dim a compile-time
-    # constant these two kernels ran 5 % faster (2D, branching) to 22 % slower (3D, branch-free),
-    # and skipping the cells out of reach as neighbors._build_lists does gave -4 % (2D) to +6 %
-    # (3D, branch-free), 0 % for the branching one (measured, one thread); so neither
-    dim = xs.shape[1]
+    # the dimension a compile-time constant in 2D only: measured on one thread, 2D 10k 1.058 -> 1.020
+    # ms (step 300) and 2.249 -> 2.157 ms (step 3000), but 3D 50k 36.1 -> 39.5 ms, so 3D keeps
+    # the run-time x.shape[1] (34.5 ms either way now). lo, cell, dims_inner
+    # (NeighborGrid.update_with) unused: skipping the cells out of reach as neighbors._build_lists
+    # does gave nothing here (measured)
+    dim = 2 if dim_tag.ndim == 2 else xs.shape[1]
     width = nbr.shape[1]
     n_rows = row_offsets.shape[0]
     w0 = c_poly6 * h2 * h2 * h2  # W_poly6(0)
@@ -149,7 +150,9 @@ def _lists_density_compact_range(xs, h2, cell_id, cell_start, cell_particles, ro
     coin flip that the branch mispredicts; the muller2003 solver times both now and then
     and uses the faster.
     """
-    # dim_tag, lo, cell, dims_inner unused (see _lists_density_range)
+    # dim_tag, lo, cell, dims_inner unused: with the dimension a compile-time constant this kernel
+    # ran 3-7 % slower in 2D and 22 % in 3D; skipping the cells out of reach as
+    # neighbors._build_lists does, -4 % (2D) to +6 % (3D) (measured, one thread)
     dim = xs.shape[1]
     last = nbr.shape[1] - 1
     n_rows = row_offsets.shape[0]

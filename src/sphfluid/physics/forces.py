@@ -22,7 +22,7 @@ the old state, so fusing saves a pass over memory and a compiled function. The k
 formulas are written out in the loop rather than called, because Numba's IR inlining
 of the kernels.py functions costs seconds of compile time; they are the same formulas
 as kernels.py (poly6, spiky gradient, viscosity Laplacian, poly6 gradient/Laplacian)
-and tests/test_forces.py checks this pass against a NumPy evaluation built on kernels.py.
+and tests/test_invariants.py (test_forces_match_an_independent_numpy_transcription) checks this pass against a NumPy evaluation built on kernels.py.
 """
 
 from __future__ import annotations
@@ -36,15 +36,17 @@ from .. import parallel
 from .collide import SAFE_FASTMATH, collide_one
 
 _NO_GEOMETRY = (np.zeros(3), np.ones(3), np.zeros((0, 4)), np.zeros(1, dtype=np.int64), np.zeros((0, 4)))
+_DIM_TAG = {2: np.zeros((1, 1)), 3: np.zeros((1, 1, 1))}  # see _forces_range
 
 
 def muller_accelerations(x, v, mass, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_lap,
                          mu, sigma, threshold, gravity, push, a):
     """Write a_i for every particle. gravity is (3,); push is (center x, y, z, radius, signed strength)."""
     lower, upper, planes, poly_start, spheres = _NO_GEOMETRY
-    parallel.run(_forces_range, x.shape[0], x, v, mass / rho, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_lap,
-                 mu, sigma, threshold, gravity, push, a, False, 0.0, lower[:x.shape[1]], upper[:x.shape[1]],
-                 planes, poly_start, spheres, 0.0, x, v, x.view(np.int64), v.view(np.int64))
+    parallel.run(_forces_range, x.shape[0], _DIM_TAG[x.shape[1]], x, v, mass / rho, rho, p, nbr, nbr_count, h,
+                 c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold, gravity, push, a, False, 0.0,
+                 lower[:x.shape[1]], upper[:x.shape[1]], planes, poly_start, spheres, 0.0, x, v, x.view(np.int64),
+                 v.view(np.int64))
 
 
 def muller_step(x, v, mass, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold,
@@ -53,9 +55,9 @@ def muller_step(x, v, mass, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_
 
     Returns (max finite speed^2 after the step, number of particles with non-finite results).
     """
-    parts = parallel.run(_forces_range, x.shape[0], x, v, mass / rho, rho, p, nbr, nbr_count, h, c_poly6, c_spiky,
-                         c_visc_lap, mu, sigma, threshold, gravity, push, a, True, dt, lower, upper, planes,
-                         poly_start, spheres, restitution, x_out, v_out, x_out.view(np.int64),
+    parts = parallel.run(_forces_range, x.shape[0], _DIM_TAG[x.shape[1]], x, v, mass / rho, rho, p, nbr, nbr_count,
+                         h, c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold, gravity, push, a, True, dt, lower,
+                         upper, planes, poly_start, spheres, restitution, x_out, v_out, x_out.view(np.int64),
                          v_out.view(np.int64))
     return max(q[0] for q in parts), sum(q[1] for q in parts)
 
@@ -63,10 +65,14 @@ def muller_step(x, v, mass, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_
 # vol = m / rho, divided once per particle by the callers rather than once per pair here
 # (measured: the pass is 8 % faster, 2D dam break, 10k particles, one thread)
 @nb.njit(nogil=True, fastmath=SAFE_FASTMATH, cache=True)
-def _forces_range(x, v, vol, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold,
+def _forces_range(dim_tag, x, v, vol, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold,
                   gravity, push, a, integrate, dt, lower, upper, planes, poly_start, spheres, restitution,
                   x_out, v_out, x_bits, v_bits, start, stop):
-    dim = x.shape[1]
+    # the dimension a compile-time constant in 2D (an array of dim axes, _DIM_TAG): 2D 10k
+    # 1.060 -> 1.017 ms (step 300) and 1.199 -> 1.149 ms (step 3000) on one thread, the same
+    # bits; 3D keeps the run-time x.shape[1] (16.6 ms either way), as the fused search kernels
+    # of density.py do, where the constant made 3D slower
+    dim = 2 if dim_tag.ndim == 2 else x.shape[1]
     h2 = h * h
     g0 = gravity[0]
     g1 = gravity[1]
