@@ -21,8 +21,9 @@ Euler into separate output arrays, collisions, guard bookkeeping): a_i depends o
 the old state, so fusing saves a pass over memory and a compiled function. The kernel
 formulas are written out in the loop rather than called, because Numba's IR inlining
 of the kernels.py functions costs seconds of compile time; they are the same formulas
-as kernels.py (poly6, spiky gradient, viscosity Laplacian, poly6 gradient/Laplacian)
-and tests/test_invariants.py (test_forces_match_an_independent_numpy_transcription) checks this pass against a NumPy evaluation built on kernels.py.
+as kernels.py (poly6, spiky gradient, viscosity Laplacian, poly6 gradient/Laplacian), and
+tests/test_invariants.py (test_forces_match_an_independent_numpy_transcription) checks this
+pass against a NumPy evaluation built on kernels.py.
 """
 
 from __future__ import annotations
