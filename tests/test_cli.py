@@ -396,3 +396,16 @@ def test_bench_builds_the_asked_particle_count_with_a_stable_time_step():
     rows = [{"dim": 2, "particles": 1000, "step_time": 1.0}, {"dim": 2, "particles": 10000, "step_time": 13.0}]
     (lc,) = bench.linear_cost(rows)
     assert lc["target"] == pytest.approx(12.0) and lc["step_time_ratio"] == 13.0 and not lc["passed"]
+
+
+def test_bench_throughput_reports_the_median_of_its_windows():
+    """Each window is a fresh run of the same start; the row's figure (and verdict) is the median
+    window's, and every window's figure is kept."""
+    from sphfluid import bench
+
+    row = bench.measure_throughput(2, 2000, min_wall=0.0, min_steps=3, repeats=3)
+    assert len(row["windows"]) == 3
+    assert row["particle_steps_per_second"] == sorted(row["windows"])[1]
+    assert row["steps"] >= 3
+    assert row["particle_steps_per_second"] == pytest.approx(row["particles"] * row["steps"] / row["wall"])
+    assert row["passed"] == (row["particle_steps_per_second"] >= bench.THROUGHPUT_TARGET[2])

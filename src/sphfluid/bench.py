@@ -65,6 +65,7 @@ WARM_START_TARGET = 1.0  # s, later start with the cache warm
 SCALING_COUNTS = (800, 1600, 3200, 8000, 16000)
 QUICK_SCALING_COUNTS = (800, 1600, 3200)
 WARMUP_STEPS = 3
+THROUGHPUT_REPEATS = 3  # timed windows per throughput row; the verdict uses the median one
 
 Report = Callable[[str], None]
 
@@ -115,34 +116,47 @@ def build(dim: int, target: int) -> Simulation:
 
 # --- 1. throughput ---------------------------------------------------------------------
 
-def measure_throughput(dim: int, target: int, min_wall: float, min_steps: int = 5) -> dict:
+def _time_window(sim: Simulation, min_wall: float, min_steps: int):
+    """Warm-up steps of a fresh simulation, then whole steps timed for at least ``min_wall`` s and
+    ``min_steps`` steps. Returns (steps, wall, per-step times)."""
+    for _ in range(WARMUP_STEPS):
+        sim.step()
+    steps, t0, per_step = 0, time.perf_counter(), []
+    while True:
+        t_step = time.perf_counter()
+        sim.step()
+        now = time.perf_counter()
+        per_step.append(now - t_step)
+        steps += 1
+        wall = now - t0
+        if wall >= min_wall and steps >= min_steps:
+            return steps, wall, per_step
+
+
+def measure_throughput(dim: int, target: int, min_wall: float, min_steps: int = 5, repeats: int = 1) -> dict:
+    """Particle-steps/s of ``repeats`` timed windows, each on a fresh simulation (the same start of
+    the dam break); the row reports the median window, and every window's figure in ``windows``."""
     sim = build(dim, target)
     row = {"dim": dim, "target_particles": target, "particles": sim.state.n,
            "particle_spacing": sim.params.particle_spacing, "support_radius": sim.params.support_radius,
            "time_step": sim.params.time_step, "target": THROUGHPUT_TARGET[dim]}
+    windows = []
     try:
-        for _ in range(WARMUP_STEPS):
-            sim.step()
-        steps, t0, per_step = 0, time.perf_counter(), []
-        while True:
-            t_step = time.perf_counter()
-            sim.step()
-            now = time.perf_counter()
-            per_step.append(now - t_step)
-            steps += 1
-            wall = now - t0
-            if wall >= min_wall and steps >= min_steps:
-                break
+        for k in range(max(1, repeats)):
+            if k:
+                sim = build(dim, target)
+            steps, wall, per_step = _time_window(sim, min_wall, min_steps)
+            windows.append((sim.state.n * steps / wall, steps, wall, statistics.median(per_step)))
     except UnstableSimulation as exc:
         row.update(error=f"unstable: {exc.message}", passed=False)
         return row
-    rate = sim.state.n * steps / wall
-    # the verdict uses the mean over the whole window; the median is less sensitive to a
-    # busy machine's hiccups and is reported alongside
-    median = statistics.median(per_step)
+    # the verdict uses the median window (its mean over the window): on a shared machine one
+    # window can fall in another tenant's busy second, either way; the median of one window's
+    # single steps is less sensitive still and is reported alongside
+    rate, steps, wall, median = sorted(windows)[(len(windows) - 1) // 2]
     row.update(steps=steps, wall=wall, step_time=wall / steps, median_step_time=median,
                particle_steps_per_second=rate, median_particle_steps_per_second=sim.state.n / median,
-               passed=rate >= THROUGHPUT_TARGET[dim])
+               windows=[w[0] for w in windows], passed=rate >= THROUGHPUT_TARGET[dim])
     return row
 
 
@@ -255,8 +269,12 @@ def _verdict(passed: bool) -> str:
     return "PASS" if passed else "FAIL"
 
 
-def run_all(quick: bool = False, dims=(2, 3), sizes=None, report: Report = print) -> dict:
-    """Run every benchmark, printing tables through ``report``; returns every figure."""
+def run_all(quick: bool = False, dims=(2, 3), sizes=None, report: Report = print, repeats: int | None = None) -> dict:
+    """Run every benchmark, printing tables through ``report``; returns every figure.
+
+    ``repeats``: timed windows per throughput row (default 3, 1 with ``quick``); the verdict
+    uses the median window."""
+    repeats = (1 if quick else THROUGHPUT_REPEATS) if repeats is None else max(1, int(repeats))
     results: dict = {"quick": quick, "machine": machine(), "scene": SCENE, "solver": SOLVER,
                      "smoothing_ratio": SMOOTHING_RATIO, "dtype": "float64"}
     m = results["machine"]
@@ -267,18 +285,20 @@ def run_all(quick: bool = False, dims=(2, 3), sizes=None, report: Report = print
 
     # 1. throughput
     report("")
-    report("Throughput (particle-steps/s = particles x steps / wall, after "
-           f"{WARMUP_STEPS} warm-up steps, >= {min_wall:g} s timed)")
+    windows = f"the median of {repeats} windows, each on a fresh run" if repeats > 1 else "one window"
+    report("Throughput (particle-steps/s = particles x steps / wall; "
+           f"{windows}: {WARMUP_STEPS} warm-up steps, then >= {min_wall:g} s timed)")
     if quick and sizes is None:
         report("  --quick sizes: the targets are set for 10k/100k (2D) and 50k/200k (3D); these verdicts are indicative")
     header = f"  {'dim':>3}  {'particles':>9}  {'dx [m]':>8}  {'dt [s]':>8}  {'steps':>5}  {'step [ms]':>9}  " \
-             f"{'particle-steps/s':>16}  {'(median step)':>13}  {'target':>8}  result"
+             f"{'particle-steps/s':>16}  {'(median step)':>13}  {'target':>8}  result" + \
+             ("  windows" if repeats > 1 else "")
     report(header)
     rows = []
     for dim in dims:
         for target in (sizes or (QUICK_SIZES if quick else FULL_SIZES)[dim]):
             try:
-                row = measure_throughput(dim, target, min_wall)
+                row = measure_throughput(dim, target, min_wall, repeats=repeats)
             except RuntimeError as exc:  # no spacing gives that count
                 row = {"dim": dim, "target_particles": target, "error": str(exc), "passed": False,
                        "target": THROUGHPUT_TARGET[dim]}
@@ -289,7 +309,8 @@ def run_all(quick: bool = False, dims=(2, 3), sizes=None, report: Report = print
             report(f"  {dim:>2}D  {row['particles']:>9}  {row['particle_spacing']:>8.4g}  {row['time_step']:>8.2e}  "
                    f"{row['steps']:>5}  {1e3 * row['step_time']:>9.2f}  {row['particle_steps_per_second']:>16.3e}  "
                    f"{row['median_particle_steps_per_second']:>13.3e}  "
-                   f">={row['target']:>6.0e}  {_verdict(row['passed'])}")
+                   f">={row['target']:>6.0e}  {_verdict(row['passed'])}"
+                   + (("  " + " ".join(f"{w:.3g}" for w in row["windows"])) if repeats > 1 else ""))
     results["throughput"] = rows
 
     # 2. linear cost

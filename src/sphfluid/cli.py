@@ -194,6 +194,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="only this dimension in the throughput table (default: both)")
     bench.add_argument("--sizes", type=_particle_count, nargs="+", metavar="N", default=None,
                        help="particle counts for the throughput table, e.g. 10000 100000 (or 10k 100k)")
+    bench.add_argument("--repeats", type=int, default=None, metavar="N",
+                       help="timed windows per throughput row, each on a fresh run; the verdict uses the median "
+                            "(default 3, 1 with --quick)")
     bench.add_argument("--solvers", nargs="+", metavar="NAME", default=None,
                        help="instead: particle-simulated-seconds per wall second of these solvers on the 3D "
                             "dam break of issue 5 (4 x 1.5 x 3 m tank, 1 m cube, dx 0.025 m; see docs/solvers.md)")
@@ -521,7 +524,7 @@ def cmd_bench(args) -> int:
         argv = [a for n in args.solvers for a in ("--solver", n)] + ["--span", str(args.span)]
         return bench_solvers.main(argv)
     dims = (args.dim,) if args.dim else (2, 3)
-    results = bench.run_all(quick=args.quick, dims=dims, sizes=args.sizes, report=print)
+    results = bench.run_all(quick=args.quick, dims=dims, sizes=args.sizes, report=print, repeats=args.repeats)
     if args.json:
         try:
             bench.write_json(results, args.json)
