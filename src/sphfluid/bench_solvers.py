@@ -25,6 +25,9 @@ from . import parallel
 from .scenes import from_dict
 
 TANK = (4.0, 1.5, 3.0)
+#: issue 5's target on the 2-core reference machine (particle-simulated-seconds per wall second);
+#: a well-known C++ DFSPH delivers about 1800 there on the same scene
+TARGETS = {"dfsph": 3000.0}
 
 
 def dam_break_scene(solver: str = "dfsph", spacing: float = 0.025, **parameters):
@@ -106,11 +109,15 @@ def main(argv=None) -> int:
     ap.add_argument("--spacing", type=float, default=0.025, help="particle spacing in m (default 0.025)")
     args = ap.parse_args(argv)
     print(f"{'solver':8s} {'particles':>9s} {'sim s':>6s} {'wall s':>7s} {'steps':>5s} {'mean dt':>8s} "
-          f"{'iters':>6s} {'max avg err':>11s} {'particle-s/s':>12s}")
+          f"{'iters':>6s} {'max avg err':>11s} {'particle-s/s':>12s}  target")
     for name in args.solver or ["dfsph"]:
         r = benchmark(name, args.span, args.spacing)
+        target = TARGETS.get(name)
+        verdict = "" if target is None else f"  >= {target:g} {'PASS' if r.throughput >= target else 'FAIL'}"
+        if target is not None and (args.span != 1.0 or args.spacing != 0.025):
+            verdict += " (the target is for the 1 s, 0.025 m scene)"
         print(f"{name:8s} {r.particles:9d} {r.simulated:6.3f} {r.wall:7.2f} {r.steps:5d} {r.mean_dt * 1e3:6.2f}ms "
-              f"{r.mean_iterations:6.1f} {r.max_density_error_avg * 100:10.3f}% {r.throughput:12.0f}")
+              f"{r.mean_iterations:6.1f} {r.max_density_error_avg * 100:10.3f}% {r.throughput:12.0f}{verdict}")
     print(f"threads: {parallel.threads()}")
     return 0
 
