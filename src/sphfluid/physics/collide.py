@@ -17,10 +17,12 @@ import numba as nb
 import numpy as np
 
 def count_non_finite(*arrays: np.ndarray) -> int:
-    """Particles (rows) with a NaN or infinite entry in any of the arrays.
+    """Particles (rows) with a NaN or infinite entry in any of the arrays, in NumPy.
 
-    Done in NumPy, not inside the kernels: LLVM folds isfinite() to true under
-    fast-math flags (even without nnan/ninf), so the guard cannot trust an in-kernel test.
+    Inside the kernels LLVM folds a floating-point isfinite() to true under fast-math flags
+    (even without nnan/ninf); the integrators (physics/forces.py, sph_passes._advect_range)
+    test the float64 bits instead, and this is the count for arrays they cannot view as bits
+    (not contiguous).
     """
     bad = None
     for a in arrays:

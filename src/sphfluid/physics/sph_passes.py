@@ -401,7 +401,8 @@ def _advect_range(x, v, dt, period, lower, upper, planes, poly_start, spheres, r
             clamped += 1
         # non-finite test on the stored bits (an all-ones exponent is inf or NaN), as in
         # physics/forces.py: fast-math may fold a floating-point isfinite() to true, and a
-        # separate NumPy pass cost 2.6 ms a call (3D, 64k particles)
+        # separate NumPy pass cost 2.6 ms a call (3D, 64k particles). The two copies stay: one
+        # inlined helper for both made the muller2003 force pass 4-5 % slower (measured, 2D 10k)
         if check:
             finite = True
             for d in range(dim):

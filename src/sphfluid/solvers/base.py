@@ -16,8 +16,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..physics.collide import count_non_finite  # noqa: F401  (re-exported for solvers)
-
 
 @dataclass
 class StepStats:
