@@ -37,6 +37,26 @@ def _render(ctx, renderer, fbo, c, cam, clear=True, repaint=None) -> np.ndarray:
     return np.frombuffer(data, np.uint8).reshape(RECT[3], RECT[2], 3).astype(int)
 
 
+# something drawn over the view last frame (as ImGui's overlay is): a red box; x, y
+# (bottom-left), w, h in the framebuffer
+BOX = (RECT[0] + 40, RECT[1] + 200, 70, 30)
+
+
+def _paint_box(ctx, fbo) -> None:
+    fbo.use()
+    ctx.clear(1.0, 0.0, 0.0, 1.0, viewport=BOX)
+    ctx.scissor = None
+
+
+def _box_tiles(grid) -> np.ndarray:
+    """The mask of the 32-pixel tiles that BOX touches."""
+    repaint = np.zeros(grid, np.uint8)
+    tx0, ty0 = (BOX[0] - RECT[0]) // 32, (BOX[1] - RECT[1]) // 32
+    tx1, ty1 = (BOX[0] + BOX[2] - 1 - RECT[0]) // 32, (BOX[1] + BOX[3] - 1 - RECT[1]) // 32
+    repaint[ty0:ty1 + 1, tx0:tx1 + 1] = 1
+    return repaint
+
+
 def _gl_and_cpu(ctx, c, cam):
     """The same scene through the GL sprites and the CPU splat: both pictures, the pixels each
     drew (off the background), the coverage IoU and the colour differences where both drew."""
@@ -71,24 +91,14 @@ def test_partial_repaint_equals_a_full_redraw(gl_context, obstacles):
     r = Renderer(ctx, "cpu")
     _render(ctx, r, fbo, c, cam)                       # last frame's picture, in full
     grid = r.tile_grid(2, RECT)
-    # something drawn over the view last frame (as ImGui's overlay is): a red box
-    box = (RECT[0] + 40, RECT[1] + 200, 70, 30)        # x, y (bottom-left), w, h in the framebuffer
-    fbo.use()
-    ctx.clear(1.0, 0.0, 0.0, 1.0, viewport=box)
-    ctx.scissor = None
+    _paint_box(ctx, fbo)
     for _ in range(3):
         c.advance()                                    # the particles move
-    repaint = np.zeros(grid, np.uint8)
-    tx0, ty0 = (box[0] - RECT[0]) // 32, (box[1] - RECT[1]) // 32
-    tx1, ty1 = (box[0] + box[2] - 1 - RECT[0]) // 32, (box[1] + box[3] - 1 - RECT[1]) // 32
-    repaint[ty0:ty1 + 1, tx0:tx1 + 1] = 1
-    partial = _render(ctx, r, fbo, c, cam, clear=False, repaint=repaint)
+    partial = _render(ctx, r, fbo, c, cam, clear=False, repaint=_box_tiles(grid))
     full = _render(ctx, Renderer(ctx, "cpu"), fbo, c, cam)
     np.testing.assert_array_equal(partial, full)
     # and the test can fail: without the box's tiles the red stays
-    fbo.use()
-    ctx.clear(1.0, 0.0, 0.0, 1.0, viewport=box)
-    ctx.scissor = None
+    _paint_box(ctx, fbo)
     c.advance()
     stale = _render(ctx, r, fbo, c, cam, clear=False, repaint=np.zeros(grid, np.uint8))
     assert (np.abs(stale - _render(ctx, Renderer(ctx, "cpu"), fbo, c, cam)).sum(-1) > 0).sum() > 1000
@@ -256,16 +266,10 @@ def test_a_3d_partial_repaint_equals_a_full_redraw(gl_context, dam_3d):
     _render(ctx, r, fbo, c, cam)                       # last frame's picture, in full
     grid = r.tile_grid(3, RECT)
     assert grid is not None, "3D CPU particles are drawn from tiles too"
-    box = (RECT[0] + 40, RECT[1] + 200, 70, 30)        # something drawn over the view last frame
-    fbo.use()
-    ctx.clear(1.0, 0.0, 0.0, 1.0, viewport=box)
-    ctx.scissor = None
+    _paint_box(ctx, fbo)
     for _ in range(3):
         c.advance()                                    # the particles move (the walls stay)
-    repaint = np.zeros(grid, np.uint8)
-    tx0, ty0 = (box[0] - RECT[0]) // 32, (box[1] - RECT[1]) // 32
-    tx1, ty1 = (box[0] + box[2] - 1 - RECT[0]) // 32, (box[1] + box[3] - 1 - RECT[1]) // 32
-    repaint[ty0:ty1 + 1, tx0:tx1 + 1] = 1
+    repaint = _box_tiles(grid)
     partial = _render(ctx, r, fbo, c, cam, clear=False, repaint=lambda moved: repaint)
     full = _render(ctx, Renderer(ctx, "cpu"), fbo, c, cam)
     np.testing.assert_array_equal(partial, full)
