@@ -27,6 +27,7 @@ import numba as nb
 import numpy as np
 
 from . import parallel
+from .indexing import U
 
 
 @nb.njit(nogil=True, cache=True)
@@ -137,9 +138,16 @@ def _build_lists(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, 
     n_rows = row_offsets.shape[0]
     reach = h2 * (1.0 + 1e-9)  # a cell at least this far (squared) holds no neighbour; the margin covers round-off
     inv_cell = 1.0 / cell
+    # the candidate loop indexes flat views with unsigned integers (sphfluid/indexing.py)
+    ud = U(dim)
+    xsf = xs.reshape(xs.size)
+    nbrf = nbr.reshape(nbr.size)
+    width = U(nbr.shape[1])
     worst = 0
     for s in range(start, stop):
         i = cell_particles[s]
+        us = U(s)
+        row = U(i) * width
         ci = cell_id[i]
         x0 = xs[s, 0]
         x1 = xs[s, 1]
@@ -152,14 +160,15 @@ def _build_lists(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, 
             end = c + 2
             if dim == 3:
                 first, end = row_span(o, c, f0, f1, f2, cell, reach)
-            for t in range(cell_start[first], cell_start[end]):
-                if t == s:
+            for t in range(U(cell_start[first]), U(cell_start[end])):
+                if t == us:
                     continue
-                d0 = x0 - xs[t, 0]
-                d1 = x1 - xs[t, 1]
+                u = ud * t
+                d0 = x0 - xsf[u]
+                d1 = x1 - xsf[u + U(1)]
                 r2 = d0 * d0 + d1 * d1
                 if dim == 3:
-                    d2 = x2 - xs[t, 2]
+                    d2 = x2 - xsf[u + U(2)]
                     r2 += d2 * d2
                 # branch-free compaction: every candidate is written to the next free slot and
                 # only a neighbour advances it (so a row is trusted only with a slot to spare:
@@ -168,7 +177,7 @@ def _build_lists(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, 
                 # break with 64k particles at t = 0.5 s, 50 against 33 ms; 2D 10k at t = 0.6 s,
                 # 2.4 against 1.5 ms (on the first steps' lattice the branch predicts well:
                 # 1.2-1.3 against 1.5 ms)
-                nbr[i, min(cnt, last)] = cell_particles[t]
+                nbrf[row + U(min(cnt, last))] = cell_particles[t]
                 cnt += r2 < h2
         nbr_count[i] = cnt
         if cnt > worst:

@@ -70,6 +70,7 @@ import numba as nb
 import numpy as np
 
 from .. import parallel
+from ..indexing import U
 from ..physics.kernels_cubic import SplineKernel, adhesion_w, kernel_f, kernel_w
 
 # Morris et al. 1997's regulariser of 1 / r^2 in the viscous term: eta^2 = 0.01 h^2
@@ -541,16 +542,19 @@ def boundary_sums(x0, x1, x2, dim, bx, bvol, bnormal, bdepth, origin, inv_cell, 
     z0 = -1 if dim == 3 else 0
     z1 = 2 if dim == 3 else 1
     h2 = h * h
+    ud = U(dim)
+    bxf = bx.reshape(bx.size)  # unsigned indices into a flat view (sphfluid/indexing.py)
     for dz in range(z0, z1):
         for dy in range(-1, 2):
             c = cx + (cy + dy) * strides[1] + (cz + dz) * strides[2]
-            for t in range(cell_start[c - 1], cell_start[c + 2]):
-                d0 = x0 - bx[t, 0]
-                d1 = x1 - bx[t, 1]
+            for t in range(U(cell_start[c - 1]), U(cell_start[c + 2])):
+                u = ud * t
+                d0 = x0 - bxf[u]
+                d1 = x1 - bxf[u + U(1)]
                 r2 = d0 * d0 + d1 * d1
                 d2 = 0.0
                 if dim == 3:
-                    d2 = x2 - bx[t, 2]
+                    d2 = x2 - bxf[u + U(2)]
                     r2 += d2 * d2
                 if r2 >= h2:
                     continue
@@ -583,6 +587,8 @@ def _fill_pairs_range(x, bx, bvol, origin, inv_cell, dims, strides, cell_start, 
     """Pair p = fb_start[i] + t of fluid i: boundary index, W_ib and V_b grad W_ib."""
     dim = x.shape[1]
     h2 = h * h
+    ud = U(dim)
+    bxf = bx.reshape(bx.size)  # unsigned indices into a flat view (sphfluid/indexing.py)
     for i in range(start, stop):
         x0 = x[i, 0]
         x1 = x[i, 1]
@@ -599,13 +605,14 @@ def _fill_pairs_range(x, bx, bvol, origin, inv_cell, dims, strides, cell_start, 
         for dz in range(z0, z1):
             for dy in range(-1, 2):
                 c = cx + (cy + dy) * strides[1] + (cz + dz) * strides[2]
-                for t in range(cell_start[c - 1], cell_start[c + 2]):
-                    d0 = x0 - bx[t, 0]
-                    d1 = x1 - bx[t, 1]
+                for t in range(U(cell_start[c - 1]), U(cell_start[c + 2])):
+                    u = ud * t
+                    d0 = x0 - bxf[u]
+                    d1 = x1 - bxf[u + U(1)]
                     r2 = d0 * d0 + d1 * d1
                     d2 = 0.0
                     if dim == 3:
-                        d2 = x2 - bx[t, 2]
+                        d2 = x2 - bxf[u + U(2)]
                         r2 += d2 * d2
                     if r2 >= h2 or p >= end:
                         continue

@@ -28,9 +28,11 @@ import numba as nb
 import numpy as np
 
 from .. import parallel
+from ..indexing import DIM_TAGS, U
 from ..boundary.akinci2012 import VISC_EPS, boundary_sums
 from .collide import SAFE_FASTMATH, collide_one, count_non_finite
 from .kernels_cubic import cohesion_w, kernel_f, kernel_w
+
 
 
 @nb.njit(inline="always", fastmath=True, cache=True)
@@ -65,14 +67,19 @@ def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, 
         pv = np.zeros(1, dtype=np.float32)
     parallel.run(_density_range, x.shape[0], x, mass, nbr, nbr_count, period, kern.h, kern.kind, kern.w_norm,
                  rest_density, *boundary.args(), c_adh, want, den_min, pair_start, pidx, pf, pv, rho, gb, bvisc,
-                 badh, bcount, ncount, alpha)
+                 badh, bcount, ncount, alpha, DIM_TAGS[x.shape[1]])
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
 def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, bx, bvol, bnormal, bdepth, borigin, binv,
                    bdims, bstrides, bstart, c_adh, want, den_min, pair_start, pidx, pf, pv, rho, gb, bvisc, badh, bcount,
-                   ncount, alpha, start, stop):
-    dim = x.shape[1]
+                   ncount, alpha, dim_tag, start, stop):
+    dim = dim_tag.ndim  # a compile-time constant (sphfluid/indexing.py)
+    ud = U(dim)
+    xf = x.reshape(x.size)  # flat views, unsigned indices (sphfluid/indexing.py)
+    gf = pf.reshape(pf.size)
+    nbrf = nbr.reshape(nbr.size)
+    width = U(nbr.shape[1])
     eps2 = VISC_EPS * h * h
     want_pv = want and pv.shape[0] > 1
     p0 = period[0]
@@ -89,31 +96,36 @@ def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, bx, bvol,
         sg1 = 0.0
         sg2 = 0.0
         s2 = 0.0  # sum_j |V_j grad W_ij|^2
-        base = pair_start[i] if want else 0
-        for t in range(nbr_count[i]):
-            j = nbr[i, t]
-            d0 = wrap(xi0 - x[j, 0], p0)
-            d1 = wrap(xi1 - x[j, 1], p1)
+        row = U(i) * width
+        base = U(pair_start[i]) if want else U(0)
+        for t in range(U(nbr_count[i])):
+            j = U(nbrf[row + t])
+            u = ud * j
+            d0 = wrap(xi0 - xf[u], p0)
+            d1 = wrap(xi1 - xf[u + U(1)], p1)
             r2 = d0 * d0 + d1 * d1
             d2 = 0.0
             if dim == 3:
-                d2 = wrap(xi2 - x[j, 2], p2)
+                d2 = wrap(xi2 - xf[u + U(2)], p2)
                 r2 += d2 * d2
             r = math.sqrt(r2)
-            s += mass[j] * kernel_w(r, h, kind, kw)
+            mj = mass[j]
+            s += mj * kernel_w(r, h, kind, kw)
             if want:
                 fk = kernel_f(r, h, kind, kw)
-                f = mass[j] * inv_rho0 * fk
+                f = mj * inv_rho0 * fk
+                q = base + t
                 if want_pv:
-                    pv[base + t] = mass[j] * fk * r2 / (r2 + eps2)
+                    pv[q] = mj * fk * r2 / (r2 + eps2)
                 g0 = f * d0
                 g1 = f * d1
                 g2 = f * d2
-                pidx[base + t] = j
-                pf[base + t, 0] = g0
-                pf[base + t, 1] = g1
+                pidx[q] = j
+                q *= ud
+                gf[q] = g0
+                gf[q + U(1)] = g1
                 if dim == 3:
-                    pf[base + t, 2] = g2
+                    gf[q + U(2)] = g2
                 sg0 += g0
                 sg1 += g1
                 sg2 += g2
@@ -144,9 +156,29 @@ def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, bx, bvol,
             alpha[i] = 1.0 / max(den, den_min)
 
 
+@nb.njit(inline="always", fastmath=True, cache=True)
+def pair_divergence(i, vf, pair_start, pidx, gf, nd):
+    """sum_j V_j (v_i - v_j) . grad W_ij over the pair cache of :func:`density_pass`: the fluid part of
+    -D rho_i / D t / rho0. ``vf``, ``gf``: flat views of v and pf; ``nd``: the dimension, a
+    compile-time constant (sphfluid/indexing.py)."""
+    dim = U(nd)
+    u = dim * U(i)
+    vi0 = vf[u]
+    vi1 = vf[u + U(1)]
+    vi2 = vf[u + U(2)] if nd == 3 else 0.0
+    s = 0.0
+    for p in range(U(pair_start[i]), U(pair_start[i + 1])):
+        uj = dim * U(pidx[p])
+        q = dim * p
+        s += (vi0 - vf[uj]) * gf[q] + (vi1 - vf[uj + U(1)]) * gf[q + U(1)]
+        if nd == 3:
+            s += (vi2 - vf[uj + U(2)]) * gf[q + U(2)]
+    return s
+
+
 @nb.njit(nogil=True, fastmath=True, cache=True)
-def pressure_velocity_range(x, v, period, k, kappa, kb, pair_start, pidx, pf, gb, fb_start, fb_idx, fb_g, dt, accumulate, start,
-                 stop):
+def pressure_velocity_range(v, k, kappa, kb, pair_start, pidx, pf, gb, fb_start, fb_idx, fb_g, dt, accumulate,
+                            dim_tag, start, stop):
     """v_i -= dt (sum_j V_j (k_i + k_j) grad W_ij + sum_b V_b (k_i + k_b) grad W_ib); kappa_i += k_i.
 
     The symmetric pressure acceleration of the implicit solvers in units of k = p / rho0
@@ -155,33 +187,43 @@ def pressure_velocity_range(x, v, period, k, kappa, kb, pair_start, pidx, pf, gb
     projection with it never adds kinetic energy (boundary/akinci2012.py). Reads the pair
     cache of :func:`density_pass` and the boundary pairs of ``BoundaryPairs``; ``fb_g`` is the
     gradient the boundary constraints were measured with (DFSPH's divergence solve:
-    ``BoundaryPairs.fb_gn``, along the wall normal; otherwise ``fb_g``), while the fluid particle's own term k_i gb_i keeps the full
-    sum of V_b grad W_ib."""
-    dim = v.shape[1]
+    ``BoundaryPairs.fb_gn``, along the wall normal; otherwise ``fb_g``), while the fluid
+    particle's own term k_i gb_i keeps the full sum of V_b grad W_ib.
+
+    Pair loops index with unsigned integers into flat views, the dimension a compile-time
+    constant (``dim_tag``; sphfluid/indexing.py); ``v`` and ``pf`` must be C-contiguous.
+    """
+    nd = dim_tag.ndim
+    dim = U(nd)
+    vf = v.reshape(v.size)
+    gf = pf.reshape(pf.size)
+    bf = fb_g.reshape(fb_g.size)
     for i in range(start, stop):
         ki = k[i]
         s0 = ki * gb[i, 0]
         s1 = ki * gb[i, 1]
-        s2 = ki * gb[i, 2] if dim == 3 else 0.0
-        for p in range(fb_start[i], fb_start[i + 1]):
-            kbp = kb[fb_idx[p]]
-            s0 += kbp * fb_g[p, 0]
-            s1 += kbp * fb_g[p, 1]
-            if dim == 3:
-                s2 += kbp * fb_g[p, 2]
-        for p in range(pair_start[i], pair_start[i + 1]):
-            ks = ki + k[pidx[p]]
-            s0 += ks * pf[p, 0]
-            s1 += ks * pf[p, 1]
-            if dim == 3:
-                s2 += ks * pf[p, 2]
-        v[i, 0] -= dt * s0
-        v[i, 1] -= dt * s1
-        if dim == 3:
-            v[i, 2] -= dt * s2
+        s2 = ki * gb[i, 2] if nd == 3 else 0.0
+        for p in range(U(fb_start[i]), U(fb_start[i + 1])):
+            kbp = kb[U(fb_idx[p])]
+            q = dim * p
+            s0 += kbp * bf[q]
+            s1 += kbp * bf[q + U(1)]
+            if nd == 3:
+                s2 += kbp * bf[q + U(2)]
+        for p in range(U(pair_start[i]), U(pair_start[i + 1])):
+            ks = ki + k[U(pidx[p])]
+            q = dim * p
+            s0 += ks * gf[q]
+            s1 += ks * gf[q + U(1)]
+            if nd == 3:
+                s2 += ks * gf[q + U(2)]
+        u = dim * U(i)
+        vf[u] -= dt * s0
+        vf[u + U(1)] -= dt * s1
+        if nd == 3:
+            vf[u + U(2)] -= dt * s2
         if accumulate:
             kappa[i] += ki
-
 
 
 # --- density of the boundary particles next to the fluid (boundary/akinci2012.py) ---------------
@@ -261,6 +303,8 @@ def nonpressure_pass(x, v, mass, rho, nbr, nbr_count, period, kern, rest_density
 def _nonpressure_range(x, v, mass, rho, nbr, nbr_count, period, h, kind, kw, rho0, mu, mu_wall, bvisc, normals,
                        gamma, c_coh, badh, beta, gravity, push, pair_start, pidx, pv, a, start, stop):
     dim = x.shape[1]
+    ud = U(dim)
+    vf = v.reshape(v.size)  # the pair-cache loop: unsigned indices into a flat view (sphfluid/indexing.py)
     eps2 = VISC_EPS * h * h
     st = gamma > 0.0
     cached = pv.shape[0] > 1 and not st
@@ -291,13 +335,14 @@ def _nonpressure_range(x, v, mass, rho, nbr, nbr_count, period, h, kind, kw, rho
             ni2 = 0.0
         if cached and mu > 0.0:
             # the same viscous sum from the pair cache: pv = m_j (x_ij . grad W_ij) / (r^2 + eta^2)
-            for p in range(pair_start[i], pair_start[i + 1]):
-                j = pidx[p]
+            for p in range(U(pair_start[i]), U(pair_start[i + 1])):
+                j = U(pidx[p])
                 s = 2.0 * mu * inv_rhoi * pv[p] / rho[j]
-                a0 += s * (vi0 - v[j, 0])
-                a1 += s * (vi1 - v[j, 1])
+                u = ud * j
+                a0 += s * (vi0 - vf[u])
+                a1 += s * (vi1 - vf[u + U(1)])
                 if dim == 3:
-                    a2 += s * (vi2 - v[j, 2])
+                    a2 += s * (vi2 - vf[u + U(2)])
         for t in range(0 if cached else nbr_count[i]):
             j = nbr[i, t]
             d0 = wrap(xi0 - x[j, 0], period[0])

@@ -56,7 +56,9 @@ import numba as nb
 import numpy as np
 
 from .. import parallel
+from ..indexing import U
 from ..params import Param, declare
+from ..physics.sph_passes import pair_divergence
 from ..physics.sph_passes import pressure_velocity_range as _apply_range
 from .base import StepStats
 from .pressure_base import MIN_NEIGHBOURS, ParticleSolver
@@ -95,25 +97,27 @@ WARM_START_FACTOR = 0.5  # SPlisHSPlasH's choice; 0.9 and 1.0 keep over-pressure
 
 # --- the Numba passes (all read the pair cache of physics/sph_passes.py: pf[p] = V_j grad W_ij) ------
 
+@nb.njit(inline="always", fastmath=True, cache=True)
+def _velocity_divergence(i, vf, gb, pair_start, pidx, gf, nd):
+    """v_i . sum_b V_b grad W_ib + sum_j V_j (v_i - v_j) . grad W_ij (flat views, nd the dimension)."""
+    u = U(nd) * U(i)
+    s = vf[u] * gb[i, 0] + vf[u + U(1)] * gb[i, 1]
+    if nd == 3:
+        s += vf[u + U(2)] * gb[i, 2]
+    return s + pair_divergence(i, vf, pair_start, pidx, gf, nd)
+
+
 @nb.njit(nogil=True, fastmath=True, cache=True)
-def _divergence_range(x, v, period, pair_start, pidx, pf, gb, alpha, ncount, min_nb, clamp, dt, b, k, start, stop):
+def _divergence_range(v, pair_start, pidx, pf, gb, alpha, ncount, min_nb, clamp, dt, b, k, dim_tag, start, stop):
     """b_i = max(D rho_i / D t / rho0, 0) [BK17 eq. (9)], k_i = b_i alpha_i / dt [BK17 eq. (11)]."""
-    dim = v.shape[1]
+    nd = dim_tag.ndim
+    vf = v.reshape(v.size)
+    gf = pf.reshape(pf.size)
     total = 0.0
     worst = 0.0
     inv_dt = 1.0 / dt
     for i in range(start, stop):
-        vi0 = v[i, 0]
-        vi1 = v[i, 1]
-        vi2 = v[i, 2] if dim == 3 else 0.0
-        s = vi0 * gb[i, 0] + vi1 * gb[i, 1]
-        if dim == 3:
-            s += vi2 * gb[i, 2]
-        for p in range(pair_start[i], pair_start[i + 1]):
-            j = pidx[p]
-            s += (vi0 - v[j, 0]) * pf[p, 0] + (vi1 - v[j, 1]) * pf[p, 1]
-            if dim == 3:
-                s += (vi2 - v[j, 2]) * pf[p, 2]
+        s = _velocity_divergence(i, vf, gb, pair_start, pidx, gf, nd)
         if (clamp and s < 0.0) or ncount[i] < min_nb:
             s = 0.0  # only compression is corrected; too few neighbours: free surface
         b[i] = s
@@ -125,27 +129,19 @@ def _divergence_range(x, v, period, pair_start, pidx, pf, gb, alpha, ncount, min
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
-def _density_adv_range(x, v, period, rho, rho0, target, pair_start, pidx, pf, gb, alpha, clamp, dt, err, k, start,
+def _density_adv_range(v, rho, rho0, target, pair_start, pidx, pf, gb, alpha, clamp, dt, err, k, dim_tag, start,
                        stop):
     """rho*_i / rho0 = rho_i / rho0 + dt sum_j V_j (v_i - v_j) . grad W_ij  [BK17 sec. 3.3];
     err_i = max(rho*_i / rho0 - 1, 0); k_i = err_i alpha_i / dt^2  [BK17 eq. (11)]."""
-    dim = v.shape[1]
+    nd = dim_tag.ndim
+    vf = v.reshape(v.size)
+    gf = pf.reshape(pf.size)
     total = 0.0
     worst = 0.0
     inv_rho0 = 1.0 / rho0
     inv_dt2 = 1.0 / (dt * dt)
     for i in range(start, stop):
-        vi0 = v[i, 0]
-        vi1 = v[i, 1]
-        vi2 = v[i, 2] if dim == 3 else 0.0
-        s = vi0 * gb[i, 0] + vi1 * gb[i, 1]
-        if dim == 3:
-            s += vi2 * gb[i, 2]
-        for p in range(pair_start[i], pair_start[i + 1]):
-            j = pidx[p]
-            s += (vi0 - v[j, 0]) * pf[p, 0] + (vi1 - v[j, 1]) * pf[p, 1]
-            if dim == 3:
-                s += (vi2 - v[j, 2]) * pf[p, 2]
+        s = _velocity_divergence(i, vf, gb, pair_start, pidx, gf, nd)
         e = rho[i] * inv_rho0 + dt * s - target
         if clamp and e < 0.0:
             e = 0.0
@@ -184,19 +180,21 @@ def _bnd_measure_range(active, divergence, v, bf_start, bf_pair, bf_fluid, fb_g,
     fb_g holds the solve's V_b G_fb, see :func:`_bnd_alpha_range`), and the predicted
     rho_b* / rho0 = rho_b / rho0 + dt D rho_b / D t; residuals and k as for the fluid."""
     dim = v.shape[1]
+    ud = U(dim)
+    vf = v.reshape(v.size)  # unsigned indices into flat views (sphfluid/indexing.py)
+    gf = fb_g.reshape(fb_g.size)
     total = 0.0
     worst = 0.0
     for a in range(start, stop):
         b = active[a]
-        q0 = bf_start[b]
-        q1 = bf_start[b + 1]
         s = 0.0
-        for q in range(q0, q1):
-            p = bf_pair[q]
-            f = bf_fluid[q]
-            d = v[f, 0] * fb_g[p, 0] + v[f, 1] * fb_g[p, 1]
+        for q in range(U(bf_start[b]), U(bf_start[b + 1])):
+            p = ud * U(bf_pair[q])
+            f = U(bf_fluid[q])
+            u = ud * f
+            d = vf[u] * gf[p] + vf[u + U(1)] * gf[p + U(1)]
             if dim == 3:
-                d += v[f, 2] * fb_g[p, 2]
+                d += vf[u + U(2)] * gf[p + U(2)]
             s += mass[f] * inv_rho0 * d
         s /= bvol[b]
         if divergence:
@@ -255,12 +253,13 @@ class DFSPH(ParticleSolver):
         n = state.n
         clamp = params.dfsph_free_surface
         if divergence:
-            parts = parallel.run(_divergence_range, n, state.x, v, self.period, self.pair_start, self.pidx, self.pf,
-                                 self.gb, self.alpha, self.ncount, MIN_NEIGHBOURS[self.dim] if clamp else 0, clamp,
-                                 dt, err, k)
+            parts = parallel.run(_divergence_range, n, v, self.pair_start, self.pidx, self.pf, self.gb, self.alpha,
+                                 self.ncount, MIN_NEIGHBOURS[self.dim] if clamp else 0, clamp, dt, err, k,
+                                 self.dim_tag)
         else:
-            parts = parallel.run(_density_adv_range, n, state.x, v, self.period, self.rho, params.rest_density,
-                                 self.target, self.pair_start, self.pidx, self.pf, self.gb, self.alpha, clamp, dt, err, k)
+            parts = parallel.run(_density_adv_range, n, v, self.rho, params.rest_density, self.target,
+                                 self.pair_start, self.pidx, self.pf, self.gb, self.alpha, clamp, dt, err, k,
+                                 self.dim_tag)
         total, worst = _sum_max(parts)
         b = self.boundary
         if self.pairs.count:
@@ -284,8 +283,8 @@ class DFSPH(ParticleSolver):
 
     def _apply(self, state, neighbors, v, k, kappa, k_b, dt, accumulate, divergence):
         pr = self.pairs
-        parallel.run(_apply_range, state.n, state.x, v, self.period, k, kappa, k_b, self.pair_start, self.pidx, self.pf,
-                     self.gb, pr.fb_start, pr.fb_idx, self._bnd_gradient(divergence)[0], dt, accumulate)
+        parallel.run(_apply_range, state.n, v, k, kappa, k_b, self.pair_start, self.pidx, self.pf, self.gb,
+                     pr.fb_start, pr.fb_idx, self._bnd_gradient(divergence)[0], dt, accumulate, self.dim_tag)
 
     def _solve(self, divergence, state, neighbors, params, v, dt, warm, warm_b, tol, min_iter, tol_max=0.0):
         """Jacobi iterations on v until the average residual is below tol.

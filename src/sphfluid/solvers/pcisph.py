@@ -47,7 +47,7 @@ import numpy as np
 
 from .. import parallel
 from ..params import Param, declare
-from ..physics.sph_passes import pressure_velocity_range
+from ..physics.sph_passes import pair_divergence, pressure_velocity_range
 from .base import StepStats
 from .pressure_base import ParticleSolver
 
@@ -73,23 +73,20 @@ def _predict_velocity_range(v, a_np, a_p, dt, v_pred, start, stop):
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
-def _predicted_density_range(v_pred, rho, inv_rho0, dt, pair_start, pidx, pf, fb_start, fb_g, scale, err, k, start,
-                             stop):
+def _predicted_density_range(v_pred, rho, inv_rho0, dt, pair_start, pidx, pf, fb_start, fb_g, scale, err, k, dim_tag,
+                             start, stop):
     """err_i = max(rho*_i / rho0 - 1, 0) with rho*_i / rho0 = rho_i / rho0 + dt (sum_j V_j (v*_i - v*_j) . grad W_ij
     + sum_b V_b v*_i . grad W_ib) (the continuity equation over the step); k_i += scale err_i."""
-    dim = v_pred.shape[1]
+    dim = dim_tag.ndim  # compile-time; the pair loop reads flat views (sphfluid/indexing.py)
+    vf = v_pred.reshape(v_pred.size)
+    gf = pf.reshape(pf.size)
     total = 0.0
     worst = 0.0
     for i in range(start, stop):
         v0 = v_pred[i, 0]
         v1 = v_pred[i, 1]
         v2 = v_pred[i, 2] if dim == 3 else 0.0
-        s = 0.0
-        for p in range(pair_start[i], pair_start[i + 1]):
-            j = pidx[p]
-            s += (v0 - v_pred[j, 0]) * pf[p, 0] + (v1 - v_pred[j, 1]) * pf[p, 1]
-            if dim == 3:
-                s += (v2 - v_pred[j, 2]) * pf[p, 2]
+        s = pair_divergence(i, vf, pair_start, pidx, gf, dim)
         for q in range(fb_start[i], fb_start[i + 1]):
             s += v0 * fb_g[q, 0] + v1 * fb_g[q, 1]
             if dim == 3:
@@ -168,7 +165,7 @@ class PCISPH(ParticleSolver):
         while it < params.pcisph_max_iterations:
             parallel.run(_predict_velocity_range, n, state.v, a_np, a_p, dt, vp)
             parts = parallel.run(_predicted_density_range, n, vp, rho, inv_rho0, dt, self.pair_start, self.pidx,
-                                 self.pf, pr.fb_start, pr.fb_g, scale, err, k)
+                                 self.pf, pr.fb_start, pr.fb_g, scale, err, k, self.dim_tag)
             avg = sum(p[0] for p in parts) / max(n, 1)
             worst = max(p[1] for p in parts)
             it += 1
@@ -177,8 +174,8 @@ class PCISPH(ParticleSolver):
                              self.rho_b, b.volume, pr.bf_start, pr.bf_pair, pr.bf_fluid, pr.fb_g, dt, scale, k_b)
             # a_p = - sum_j V_j (k_i + k_j) grad W_ij - sum_b V_b (k_i + k_b) grad W_ib at x(t)
             a_p[:] = 0.0
-            parallel.run(pressure_velocity_range, n, state.x, a_p, self.period, k, dummy, k_b, self.pair_start,
-                         self.pidx, self.pf, self.gb, pr.fb_start, pr.fb_idx, pr.fb_g, 1.0, False)
+            parallel.run(pressure_velocity_range, n, a_p, k, dummy, k_b, self.pair_start, self.pidx, self.pf,
+                         self.gb, pr.fb_start, pr.fb_idx, pr.fb_g, 1.0, False, self.dim_tag)
             if it >= MIN_ITERATIONS and avg <= tol:
                 break  # as SPlisHSPlasH: the last correction is applied, the error is the one it corrected
         a = self.scratch("a", state.a)

@@ -35,6 +35,7 @@ import math
 import numpy as np
 
 from ..boundary.akinci2012 import BoundaryPairs, BoundaryParticles, make_boundary
+from ..indexing import DIM_TAGS
 from ..params import Param, declare
 from ..physics.csf import colour_gradient_pass, curvature_pass, force_pass
 from ..physics.kernels_cubic import CUBIC, WENDLAND, SplineKernel, adhesion_norm, cohesion_moment, cohesion_norm
@@ -86,6 +87,7 @@ class ParticleSolver(Solver):
     def __init__(self, geometry, dim: int):
         super().__init__(geometry, dim)
         self.period = np.zeros(3)
+        self.dim_tag = DIM_TAGS[dim]  # the pair loops' compile-time dimension (sphfluid/indexing.py)
         self.boundary: BoundaryParticles | None = None
         self._bkey = None
         self._kern: SplineKernel | None = None

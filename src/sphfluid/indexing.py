@@ -1,0 +1,31 @@
+"""Index conventions of the hot Numba loops.
+
+Numba wraps a negative *signed* index around (``a[i]`` with ``i < 0`` reads ``a[n + i]``),
+which costs a compare and a select on every access and keeps LLVM from simplifying the
+address arithmetic of a gather such as ``v[pidx[p], 0]``. An unsigned index cannot be
+negative, so the wrap-around code is not generated. The pair loops therefore
+
+* index with :data:`U` (``np.uint64``): ``for p in range(U(a), U(b))``, ``j = U(pidx[p])``;
+* read 2D arrays through flat views (``a.reshape(a.size)``, C-contiguous arrays only) at
+  ``U(dim) * j + U(c)``: a 2D index tuple mixing unsigned and signed integers is converted
+  back to signed;
+* take the dimension as a compile-time constant, the number of axes of a tag array
+  (:data:`DIM_TAGS`, as ``NeighborGrid.dim_tag``), so that ``U(dim) * j`` is a shift-add.
+
+Measured on one thread, the 64k-particle 3D dam break of ``bench_solvers`` at t = 0.4 s
+(the same process, old and new kernels alternated): DFSPH's divergence residual
+6.4 -> 3.4 ms, its pressure apply 4.4 -> 2.8 ms, and on two threads the neighbour lists
+16.9 -> 13.4 ms (docs/solvers.md, "Performance").
+
+Keep index arithmetic all-unsigned: Numba types ``uint64 op int64`` as float64.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+#: the index type of the hot pair loops (module docstring)
+U = np.uint64
+
+#: the ``dim_tag`` of each dimension: an array whose number of axes is the dimension
+DIM_TAGS = {2: np.zeros((1, 1)), 3: np.zeros((1, 1, 1))}
