@@ -303,8 +303,11 @@ def nonpressure_pass(x, v, mass, rho, nbr, nbr_count, period, kern, rest_density
 def _nonpressure_range(x, v, mass, rho, nbr, nbr_count, period, h, kind, kw, rho0, mu, mu_wall, bvisc, normals,
                        gamma, c_coh, badh, beta, gravity, push, pair_start, pidx, pv, a, start, stop):
     dim = x.shape[1]
-    ud = U(dim)
-    vf = v.reshape(v.size)  # the pair-cache loop: unsigned indices into a flat view (sphfluid/indexing.py)
+    ud = U(dim)  # the pair loops: unsigned indices into flat views (sphfluid/indexing.py)
+    vf = v.reshape(v.size)
+    xf = x.reshape(x.size)
+    nbrf = nbr.reshape(nbr.size)
+    width = U(nbr.shape[1])
     eps2 = VISC_EPS * h * h
     st = gamma > 0.0
     cached = pv.shape[0] > 1 and not st
@@ -343,24 +346,26 @@ def _nonpressure_range(x, v, mass, rho, nbr, nbr_count, period, h, kind, kw, rho
                 a1 += s * (vi1 - vf[u + U(1)])
                 if dim == 3:
                     a2 += s * (vi2 - vf[u + U(2)])
-        for t in range(0 if cached else nbr_count[i]):
-            j = nbr[i, t]
-            d0 = wrap(xi0 - x[j, 0], period[0])
-            d1 = wrap(xi1 - x[j, 1], period[1])
+        row = U(i) * width
+        for t in range(U(0) if cached else U(nbr_count[i])):
+            j = U(nbrf[row + t])
+            u = ud * j
+            d0 = wrap(xi0 - xf[u], period[0])
+            d1 = wrap(xi1 - xf[u + U(1)], period[1])
             r2 = d0 * d0 + d1 * d1
             d2 = 0.0
             if dim == 3:
-                d2 = wrap(xi2 - x[j, 2], period[2])
+                d2 = wrap(xi2 - xf[u + U(2)], period[2])
                 r2 += d2 * d2
             r = math.sqrt(r2)
             if mu > 0.0:
                 # [MFZ97] eq. (8): sum_j m_j (mu_i + mu_j) / (rho_i rho_j) (x_ij . grad W_ij) / (r^2 + eta^2) v_ij
                 f = kernel_f(r, h, kind, kw)
                 s = 2.0 * mu * mass[j] * inv_rhoi / rho[j] * f * r2 / (r2 + eps2)
-                a0 += s * (vi0 - v[j, 0])
-                a1 += s * (vi1 - v[j, 1])
+                a0 += s * (vi0 - vf[u])
+                a1 += s * (vi1 - vf[u + U(1)])
                 if dim == 3:
-                    a2 += s * (vi2 - v[j, 2])
+                    a2 += s * (vi2 - vf[u + U(2)])
             if st:
                 # [AAT13]: K_ij (cohesion + curvature), K_ij = 2 rho0 / (rho_i + rho_j)
                 kij = 2.0 * rho0 / (rhoi + rho[j])

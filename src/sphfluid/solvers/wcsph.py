@@ -43,6 +43,7 @@ import numba as nb
 import numpy as np
 
 from .. import parallel
+from ..indexing import U
 from ..params import Param, declare
 from ..physics.kernels_cubic import kernel_f, kernel_w
 from ..physics.sph_passes import wrap
@@ -82,6 +83,11 @@ def _forces_range(x, v, mass, rho, p, nbr, nbr_count, period, h, kind, kw, alpha
                   bx, rho_b, p_b, rho0, fb_start, fb_idx, fb_g, a, corr, start, stop):
     """a += pressure + artificial viscosity (fluid and boundary); corr = the XSPH velocity correction."""
     dim = x.shape[1]
+    ud = U(dim)  # the pair loop: unsigned indices into flat views (sphfluid/indexing.py)
+    xf = x.reshape(x.size)
+    vf = v.reshape(v.size)
+    nbrf = nbr.reshape(nbr.size)
+    width = U(nbr.shape[1])
     hs = 0.5 * h
     eps2 = VISC_EPS * hs * hs
     amax = 0.0
@@ -100,21 +106,23 @@ def _forces_range(x, v, mass, rho, p, nbr, nbr_count, period, h, kind, kw, alpha
         c0 = 0.0
         c1 = 0.0
         c2 = 0.0
-        for t in range(nbr_count[i]):
-            j = nbr[i, t]
-            d0 = wrap(xi0 - x[j, 0], period[0])
-            d1 = wrap(xi1 - x[j, 1], period[1])
+        row = U(i) * width
+        for t in range(U(nbr_count[i])):
+            j = U(nbrf[row + t])
+            u = ud * j
+            d0 = wrap(xi0 - xf[u], period[0])
+            d1 = wrap(xi1 - xf[u + U(1)], period[1])
             r2 = d0 * d0 + d1 * d1
             d2 = 0.0
             if dim == 3:
-                d2 = wrap(xi2 - x[j, 2], period[2])
+                d2 = wrap(xi2 - xf[u + U(2)], period[2])
                 r2 += d2 * d2
             r = math.sqrt(r2)
             f = kernel_f(r, h, kind, kw)
             s = pri + p[j] / (rho[j] * rho[j])
-            w0 = vi0 - v[j, 0]
-            w1 = vi1 - v[j, 1]
-            w2 = vi2 - v[j, 2] if dim == 3 else 0.0
+            w0 = vi0 - vf[u]
+            w1 = vi1 - vf[u + U(1)]
+            w2 = vi2 - vf[u + U(2)] if dim == 3 else 0.0
             vx = w0 * d0 + w1 * d1 + w2 * d2
             if alpha_visc > 0.0 and vx < 0.0:
                 nu = 2.0 * alpha_visc * hs * cs / (rhoi + rho[j])
