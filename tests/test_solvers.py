@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 import sphfluid
+from sphfluid import parallel
 from sphfluid import params as P
 from sphfluid import solvers
 from sphfluid.boundary.akinci2012 import make_boundary
@@ -116,6 +117,49 @@ def test_boundary_samples_lie_inside_solids_and_cover_them(dim):
     d = np.min(np.linalg.norm(pts[:, None, :] - b.x[None, :, :], axis=2), axis=1)
     assert d.max() < dx
 
+
+@pytest.mark.parametrize("dim", (2, 3))
+def test_density_pass_records_the_boundary_pairs_of_a_brute_force_search(dim):
+    """The density pass records the fluid-boundary pairs (BoundaryPairs.take) while it sums over the
+    boundary, each thread into a region of its own; regions too small are grown and the pass rerun.
+    Against a brute-force search on jittered positions near the walls and an obstacle, over two
+    threads: every pair within h and no other, in fb_start order, with W_ib and V_b grad W_ib."""
+    dx = 0.012 if dim == 2 else 0.03
+    obstacle = {"shape": "circle" if dim == 2 else "sphere", "center": [0.5] + [0.12] * (dim - 1), "radius": 0.08}
+    sim = sphfluid.Simulation(scene(dim, (1.0, 0.6) if dim == 2 else (1.0, 0.5, 0.4),
+                                    [box([0.0] * dim, [1.0, 0.4] + [0.4] * (dim - 2))], "dfsph", [obstacle],
+                                    particle_spacing=dx))
+    n = sim.state.n
+    assert n > parallel.SERIAL_BELOW  # so that the pass runs as two ranges
+    rng = np.random.default_rng(3)
+    sim.state.x += rng.uniform(-0.3 * dx, 0.3 * dx, size=sim.state.x.shape)
+    s = sim.solver
+    threads = parallel.threads()
+    parallel.set_threads(2)
+    try:
+        s.pairs.region_cap = 16  # far too small: the first pass overflows
+        s.update_neighbors(sim.grid, sim.state, sim.params)
+        s.compute_density(sim.state, sim.grid, sim.params, factor=True)
+    finally:
+        parallel.set_threads(threads)
+    pr, b, x = s.pairs, s.boundary, sim.state.x
+    kern = s.kernel(sim.params)
+    assert pr.region_cap > 16 and pr.count > 100
+    near = 0
+    for i in range(n):
+        d = x[i] - b.x
+        r = np.linalg.norm(d, axis=1)
+        expect = np.flatnonzero(r < kern.h)
+        got = pr.fb_idx[pr.fb_start[i]:pr.fb_start[i + 1]]
+        assert sorted(got) == sorted(expect), i
+        assert s.bcount[i] == expect.size
+        if got.size:
+            near += 1
+            q = slice(pr.fb_start[i], pr.fb_start[i + 1])
+            np.testing.assert_allclose(pr.fb_w[q], kern.W(r[got]), rtol=1e-9, atol=1e-9 * kern.W(np.zeros(1))[0])
+            g = b.volume[got, None] * kern.grad(d[got])
+            np.testing.assert_allclose(pr.fb_g[q], g, rtol=1e-8, atol=1e-8 * np.abs(g).max())
+    assert near > n // 20
 
 # --- invariants ---------------------------------------------------------------------------------------
 

@@ -103,17 +103,27 @@ def ranges(n: int, parts: int) -> list[tuple[int, int]]:
 
 def run(func: Callable[..., Any], n: int, *args: Any) -> list[Any]:
     """Call ``func(*args, start, stop)`` over [0, n) split across threads; results in range order."""
+    return _run(func, n, args, False)
+
+
+def run_indexed(func: Callable[..., Any], n: int, *args: Any) -> list[Any]:
+    """As :func:`run`, calling ``func(*args, k, start, stop)`` with k the range's index (0 .. ranges - 1):
+    for a pass that appends a variable number of records per particle into a region of its own."""
+    return _run(func, n, args, True)
+
+
+def _run(func, n, args, indexed):
     global _workers
     if _threads == 1 or n < SERIAL_BELOW or threading.current_thread() is not threading.main_thread():
-        return [func(*args, 0, n)]
+        return [func(*args, 0, 0, n) if indexed else func(*args, 0, n)]
     if len(_workers) != _threads - 1:
         with _lock:
             while len(_workers) < _threads - 1:
                 _workers.append(_Worker(len(_workers)))
     parts = ranges(n, _threads)
-    for w, (a, b) in zip(_workers, parts[1:]):
-        w.tasks.put((func, args + (a, b)))
-    first = func(*args, *parts[0])  # the calling thread takes a share too
+    for k, (w, (a, b)) in enumerate(zip(_workers, parts[1:])):
+        w.tasks.put((func, args + ((k + 1, a, b) if indexed else (a, b))))
+    first = func(*args, 0, *parts[0]) if indexed else func(*args, *parts[0])  # the calling thread takes a share too
     out = [first]
     error = None
     for w in _workers[: len(parts) - 1]:
@@ -124,3 +134,8 @@ def run(func: Callable[..., Any], n: int, *args: Any) -> list[Any]:
     if error is not None:
         raise error
     return out
+
+
+def max_ranges() -> int:
+    """The most ranges :func:`run` splits a pass into (the region count of :func:`run_indexed`)."""
+    return _threads

@@ -328,16 +328,20 @@ def case_hydrostatic(solver="dfsph", out=Path("."), resolution=40, **kw) -> Case
     below H once the lattice has settled). The profile compares the layer means with the
     weight of the fluid above them (:func:`hydrostatic_profile`).
 
-    The fluid is viscous (mu = 2 Pa s): the rest state does not depend on viscosity, and it
+    The fluid is viscous (mu = 6 Pa s): the rest state does not depend on viscosity, and it
     damps the rearrangement of the initial square lattice into the hexagonal packing that
     particles take under pressure (water's viscosity would leave that noise, ~0.1 m/s,
-    undamped for seconds).
+    undamped for seconds). The rearrangement is chaotic: round-off changes decide whether a
+    slip of the lattice happens in the last 0.2 s. Sampled over six time steps 0.00197 to
+    0.00202 s (DFSPH, 2026-12-18): with mu = 2 Pa s the max speed was 0.005 to 0.016 sqrt(g H)
+    (two of four failing) and mu = 4 Pa s failed the profile once (0.052); with mu = 6 Pa s
+    every sample passed: bottom 0.005-0.010, profile 0.021-0.045, max speed 0.005-0.007.
     """
     res = CaseResult("hydrostatic")
     W = Hf = 0.4
     dx = Hf / resolution
     rho0 = 1000.0
-    params = {"particle_spacing": dx, "viscosity": 2.0, "surface_tension": 0.0, "time_step": 0.002}
+    params = {"particle_spacing": dx, "viscosity": 6.0, "surface_tension": 0.0, "time_step": 0.002}
     if solver == "wcsph":
         params.update(expected_max_speed=2.0)
     params.update(kw)

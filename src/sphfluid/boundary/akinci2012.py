@@ -121,6 +121,16 @@ class BoundaryParticles:
     def psi(self, rest_density: float) -> np.ndarray:
         return rest_density * self.volume
 
+    @property
+    def max_candidates(self) -> int:
+        """The most boundary particles the 3^dim cells around a point can hold (the scratch size of
+        :func:`boundary_sums`): 3^dim times the fullest cell."""
+        if getattr(self, "_max_candidates", None) is None:
+            full = int(np.diff(self.cell_start).max()) if self.cell_start.shape[0] > 1 else 0
+            dim = self.x.shape[1]
+            self._max_candidates = max(1, 3 ** dim * full)
+        return self._max_candidates
+
     def args(self):
         """The arrays the Numba passes take, in :func:`boundary_sums`' order."""
         return (self.x, self.volume, self.normal, self.depth, self.origin, self.inv_cell, self.dims, self.strides,
@@ -513,20 +523,26 @@ def _grid_density(x0, x1, x2, dim, bx, bvol, origin, inv_cell, dims, strides, ce
 
 @nb.njit(inline="always", fastmath=True, cache=True)
 def boundary_sums(x0, x1, x2, dim, bx, bvol, bnormal, bdepth, origin, inv_cell, dims, strides, cell_start, h,
-                  kind, kw, c_adh):
-    """Sums over the boundary neighbours b of a fluid particle at (x0, x1, x2).
+                  kind, kw, c_adh, cand, rec_idx, rec_w, rec_g, pos, end):
+    """Sums over the boundary neighbours b of a fluid particle at (x0, x1, x2), and its pair records.
 
     Returns (count, sum V_b W_ib, sum V_b grad W_ib (3 comps),
              sum beta_ib V_b (x_ib . grad W_ib) / (r^2 + 0.01 h^2)  [the viscous wall term],
-             sum V_b A(r) x_ib / r (3 comps)                [adhesion, only if c_adh > 0]).
+             sum V_b A(r) x_ib / r (3 comps)                [adhesion, only if c_adh > 0],
+             the next record position).
     Multiply the volume sums by rho0 to get the psi-weighted sums of [AIA12].
+
+    Records: pair q = pos, pos + 1, ... (while below ``end``) gets the boundary index rec_idx[q],
+    W_ib in rec_w[q] and V_b grad W_ib in rec_g[q] (BoundaryPairs.take), so the pairs need no
+    second search. ``cand`` is scratch for the candidates (BoundaryParticles.max_candidates):
+    they are first compacted without a branch (the r < h test is taken at random), then the
+    accepted ones evaluated, as in neighbors._build_lists.
 
     No-slip walls as Morris, Fox & Zhu 1997 (sec. 3.3): the boundary particle takes the
     velocity -(d_b / d_i) v_i that makes the velocity vanish *on the wall*, d_b its depth
     under the surface and d_i the fluid particle's distance above it, so the relative
     velocity in the viscous term is beta v_i, beta = min(1.5, 1 + d_b / d_i).
     """
-    cnt = 0
     sw = 0.0
     g0 = 0.0
     g1 = 0.0
@@ -544,6 +560,8 @@ def boundary_sums(x0, x1, x2, dim, bx, bvol, bnormal, bdepth, origin, inv_cell, 
     h2 = h * h
     ud = U(dim)
     bxf = bx.reshape(bx.size)  # unsigned indices into a flat view (sphfluid/indexing.py)
+    last = cand.shape[0] - 1
+    m = 0
     for dz in range(z0, z1):
         for dy in range(-1, 2):
             c = cx + (cy + dy) * strides[1] + (cz + dz) * strides[2]
@@ -552,80 +570,55 @@ def boundary_sums(x0, x1, x2, dim, bx, bvol, bnormal, bdepth, origin, inv_cell, 
                 d0 = x0 - bxf[u]
                 d1 = x1 - bxf[u + U(1)]
                 r2 = d0 * d0 + d1 * d1
-                d2 = 0.0
                 if dim == 3:
                     d2 = x2 - bxf[u + U(2)]
                     r2 += d2 * d2
-                if r2 >= h2:
-                    continue
-                r = math.sqrt(r2)
-                vb = bvol[t]
-                cnt += 1
-                sw += vb * kernel_w(r, h, kind, kw)
-                f = vb * kernel_f(r, h, kind, kw)
-                g0 += f * d0
-                g1 += f * d1
-                g2 += f * d2
-                di = d0 * bnormal[t, 0] + d1 * bnormal[t, 1] + d2 * bnormal[t, 2] - bdepth[t]
-                beta = MORRIS_BETA_MAX
-                if di > 0.0 and 1.0 + bdepth[t] / di < beta:
-                    beta = 1.0 + bdepth[t] / di
-                sv += beta * f * r2 / (r2 + eps2)
-                if c_adh > 0.0 and r > 0.0:
-                    s = vb * adhesion_w(r, h, c_adh) / r
-                    a0 += s * d0
-                    a1 += s * d1
-                    a2 += s * d2
-    return cnt, sw, g0, g1, g2, sv, a0, a1, a2
+                cand[min(m, last)] = t
+                m += r2 < h2
+    m = min(m, last + 1)  # cand holds every candidate of the 3^dim cells: never truncated
+    for a in range(m):
+        t = U(cand[a])
+        u = ud * t
+        d0 = x0 - bxf[u]
+        d1 = x1 - bxf[u + U(1)]
+        r2 = d0 * d0 + d1 * d1
+        d2 = 0.0
+        if dim == 3:
+            d2 = x2 - bxf[u + U(2)]
+            r2 += d2 * d2
+        r = math.sqrt(r2)
+        vb = bvol[t]
+        w = kernel_w(r, h, kind, kw)
+        sw += vb * w
+        f = vb * kernel_f(r, h, kind, kw)
+        e0 = f * d0
+        e1 = f * d1
+        e2 = f * d2
+        g0 += e0
+        g1 += e1
+        g2 += e2
+        if pos < end:
+            rec_idx[pos] = t
+            rec_w[pos] = w
+            rec_g[pos, 0] = e0
+            rec_g[pos, 1] = e1
+            if dim == 3:
+                rec_g[pos, 2] = e2
+        pos += 1
+        di = d0 * bnormal[t, 0] + d1 * bnormal[t, 1] + d2 * bnormal[t, 2] - bdepth[t]
+        beta = MORRIS_BETA_MAX
+        if di > 0.0 and 1.0 + bdepth[t] / di < beta:
+            beta = 1.0 + bdepth[t] / di
+        sv += beta * f * r2 / (r2 + eps2)
+        if c_adh > 0.0 and r > 0.0:
+            s = vb * adhesion_w(r, h, c_adh) / r
+            a0 += s * d0
+            a1 += s * d1
+            a2 += s * d2
+    return m, sw, g0, g1, g2, sv, a0, a1, a2, pos
 
 
 # --- per-step fluid-boundary pairs, both ways ------------------------------------------------------
-
-@nb.njit(nogil=True, fastmath=True, cache=True)
-def _fill_pairs_range(x, bx, bvol, origin, inv_cell, dims, strides, cell_start, h, kind, kw, fb_start, fb_idx,
-                      fb_w, fb_g, start, stop):
-    """Pair p = fb_start[i] + t of fluid i: boundary index, W_ib and V_b grad W_ib."""
-    dim = x.shape[1]
-    h2 = h * h
-    ud = U(dim)
-    bxf = bx.reshape(bx.size)  # unsigned indices into a flat view (sphfluid/indexing.py)
-    for i in range(start, stop):
-        x0 = x[i, 0]
-        x1 = x[i, 1]
-        x2 = x[i, 2] if dim == 3 else 0.0
-        p = fb_start[i]
-        end = fb_start[i + 1]
-        if p == end:
-            continue  # no boundary neighbour (most particles): skip the grid search
-        cx = min(max(int((x0 - origin[0]) * inv_cell), 1), dims[0] - 2)
-        cy = min(max(int((x1 - origin[1]) * inv_cell), 1), dims[1] - 2)
-        cz = min(max(int((x2 - origin[2]) * inv_cell), 1), dims[2] - 2) if dim == 3 else 0
-        z0 = -1 if dim == 3 else 0
-        z1 = 2 if dim == 3 else 1
-        for dz in range(z0, z1):
-            for dy in range(-1, 2):
-                c = cx + (cy + dy) * strides[1] + (cz + dz) * strides[2]
-                for t in range(U(cell_start[c - 1]), U(cell_start[c + 2])):
-                    u = ud * t
-                    d0 = x0 - bxf[u]
-                    d1 = x1 - bxf[u + U(1)]
-                    r2 = d0 * d0 + d1 * d1
-                    d2 = 0.0
-                    if dim == 3:
-                        d2 = x2 - bxf[u + U(2)]
-                        r2 += d2 * d2
-                    if r2 >= h2 or p >= end:
-                        continue
-                    r = math.sqrt(r2)
-                    f = bvol[t] * kernel_f(r, h, kind, kw)
-                    fb_idx[p] = t
-                    fb_w[p] = kernel_w(r, h, kind, kw)
-                    fb_g[p, 0] = f * d0
-                    fb_g[p, 1] = f * d1
-                    if dim == 3:
-                        fb_g[p, 2] = f * d2
-                    p += 1
-
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
 def _project_range(fb_idx, fb_g, push_normal, fb_gn, start, stop):
@@ -692,18 +685,43 @@ class BoundaryPairs:
         self.bf_pair = np.zeros(0, dtype=np.int64)
         self.bf_fluid = np.zeros(0, dtype=np.int64)
         self.active = np.zeros(0, dtype=np.int64)
+        # the density pass's pair records (:meth:`records`), one region per thread
+        self.region_cap = 4096
+        self._rec_idx = np.zeros(0, dtype=np.int32)
+        self._rec_w = np.zeros(0)
+        self._rec_g = np.zeros((0, 3))
 
     @property
     def count(self) -> int:
         return int(self.fb_start[-1])
 
-    def build(self, x: np.ndarray, counts: np.ndarray, boundary: BoundaryParticles, kern) -> None:
-        """Fill the pairs of fluid positions x, given each particle's boundary-neighbour count."""
-        n, dim = x.shape
+    def records(self, parts: int, dim: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+        """Scratch for the density pass to record this step's pairs in (:func:`boundary_sums`): ``parts``
+        regions of ``cap`` records, one per range of ``parallel.run_indexed``. Returns
+        (rec_idx, rec_w, rec_g, cap); :meth:`grow` after an overflow, :meth:`take` after the pass."""
+        cap = self.region_cap
+        if self._rec_idx.shape[0] != parts * cap or self._rec_g.shape[1] != dim:
+            self._rec_idx = np.zeros(parts * cap, dtype=np.int32)
+            self._rec_w = np.zeros(parts * cap)
+            self._rec_g = np.zeros((parts * cap, dim))
+        return self._rec_idx, self._rec_w, self._rec_g, cap
+
+    def grow(self, written) -> None:
+        """Regions big enough for ``written`` records each (the pass is then run again)."""
+        self.region_cap = int(max(written) * 1.25) + 256
+
+    def take(self, counts: np.ndarray, written, boundary: BoundaryParticles) -> None:
+        """The pairs of this step from the density pass's records: ``counts`` boundary neighbours per
+        fluid particle, ``written`` records per region (regions in particle order, so their
+        concatenation is in fb_start order), then the pairs grouped by boundary particle."""
+        n = counts.shape[0]
+        dim = self._rec_g.shape[1]
         if self.fb_start.shape[0] != n + 1:
             self.fb_start = np.zeros(n + 1, dtype=np.int64)
         np.cumsum(counts, out=self.fb_start[1:])
         total = int(self.fb_start[-1])
+        if total != sum(written):
+            raise AssertionError(f"boundary pairs: {total} counted, {sum(written)} recorded")
         if self.fb_idx.shape[0] < total or self.fb_g.shape[1] != dim:
             cap = int(total * 1.3) + 64
             self.fb_idx = np.zeros(cap, dtype=np.int32)
@@ -713,10 +731,13 @@ class BoundaryPairs:
             self.bf_fluid = np.zeros(cap, dtype=np.int64)
         if self.bf_start.shape[0] != boundary.n + 1:
             self.bf_start = np.zeros(boundary.n + 1, dtype=np.int64)
-        if total:
-            parallel.run(_fill_pairs_range, n, x, boundary.x, boundary.volume, boundary.origin, boundary.inv_cell,
-                         boundary.dims, boundary.strides, boundary.cell_start, kern.h, kern.kind, kern.w_norm,
-                         self.fb_start, self.fb_idx, self.fb_w, self.fb_g)
+        pos = 0
+        for k, c in enumerate(written):
+            src = slice(k * self.region_cap, k * self.region_cap + c)
+            self.fb_idx[pos:pos + c] = self._rec_idx[src]
+            self.fb_w[pos:pos + c] = self._rec_w[src]
+            self.fb_g[pos:pos + c] = self._rec_g[src]
+            pos += c
         _transpose(self.fb_start, self.fb_idx[:total], boundary.n, self.bf_start, self.bf_pair, self.bf_fluid)
         # the boundary particles that have fluid neighbours this step (the passes over the boundary
         # skip the others, usually most of them)

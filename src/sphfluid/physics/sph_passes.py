@@ -45,7 +45,7 @@ def wrap(d, period):
 
 # --- density, boundary sums, DFSPH factor ---------------------------------------------------
 
-def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, c_adh, rho, gb, bvisc, badh,
+def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, pairs, c_adh, rho, gb, bvisc, badh,
                  bcount, ncount, alpha=None, pair_start=None, pidx=None, pf=None, den_min=0.0, pv=None):
     """Fill rho, gb, bvisc, badh, bcount (boundary neighbours), ncount (all neighbours), and
     with ``alpha`` the DFSPH factor and the pair cache: pair p = pair_start[i] + t of particle
@@ -56,7 +56,10 @@ def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, 
 
     With the pair cache, ``pv[p] = m_j (x_ij . grad W_ij) / (r^2 + eta^2)`` (float32) too: the
     viscous weight of the pair in [MFZ97] eq. (8), which :func:`nonpressure_pass` can read
-    instead of the positions while they are unchanged."""
+    instead of the positions while they are unchanged.
+
+    The boundary search also records the step's fluid-boundary pairs into ``pairs``
+    (BoundaryPairs.take): each thread's range into a region of its own, concatenated after."""
     want = alpha is not None
     if not want:
         alpha = np.zeros(1)
@@ -65,15 +68,23 @@ def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, 
         pf = np.zeros((1, x.shape[1]), dtype=np.float32)
     if pv is None:
         pv = np.zeros(1, dtype=np.float32)
-    parallel.run(_density_range, x.shape[0], x, mass, nbr, nbr_count, period, kern.h, kern.kind, kern.w_norm,
-                 rest_density, *boundary.args(), c_adh, want, den_min, pair_start, pidx, pf, pv, rho, gb, bvisc,
-                 badh, bcount, ncount, alpha, DIM_TAGS[x.shape[1]])
+    while True:
+        rec_idx, rec_w, rec_g, cap = pairs.records(parallel.max_ranges(), x.shape[1])
+        written = parallel.run_indexed(
+            _density_range, x.shape[0], x, mass, nbr, nbr_count, period, kern.h, kern.kind, kern.w_norm,
+            rest_density, *boundary.args(), c_adh, want, den_min, pair_start, pidx, pf, pv, rho, gb, bvisc, badh,
+            bcount, ncount, alpha, DIM_TAGS[x.shape[1]], boundary.max_candidates,
+            rec_idx, rec_w, rec_g, cap)
+        if max(written) <= cap:
+            break
+        pairs.grow(written)  # more boundary pairs than the regions hold: once, then they fit
+    pairs.take(bcount, written, boundary)
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
 def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, bx, bvol, bnormal, bdepth, borigin, binv,
                    bdims, bstrides, bstart, c_adh, want, den_min, pair_start, pidx, pf, pv, rho, gb, bvisc, badh, bcount,
-                   ncount, alpha, dim_tag, start, stop):
+                   ncount, alpha, dim_tag, max_cand, rec_idx, rec_w, rec_g, cap, k, start, stop):
     dim = dim_tag.ndim  # a compile-time constant (sphfluid/indexing.py)
     ud = U(dim)
     xf = x.reshape(x.size)  # flat views, unsigned indices (sphfluid/indexing.py)
@@ -87,6 +98,10 @@ def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, bx, bvol,
     p2 = period[2]
     w0 = kernel_w(0.0, h, kind, kw)
     inv_rho0 = 1.0 / rho0
+    cand = np.empty(max_cand, dtype=np.int64)  # this thread's scratch for the boundary candidates
+    base_rec = k * cap  # this range's region of the boundary-pair records
+    pos = base_rec
+    end = base_rec + cap
     for i in range(start, stop):
         xi0 = x[i, 0]
         xi1 = x[i, 1]
@@ -130,8 +145,9 @@ def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, bx, bvol,
                 sg1 += g1
                 sg2 += g2
                 s2 += g0 * g0 + g1 * g1 + g2 * g2
-        cnt, sw, b0, b1, b2, sv, a0, a1, a2 = boundary_sums(xi0, xi1, xi2, dim, bx, bvol, bnormal, bdepth, borigin,
-                                                            binv, bdims, bstrides, bstart, h, kind, kw, c_adh)
+        cnt, sw, b0, b1, b2, sv, a0, a1, a2, pos = boundary_sums(xi0, xi1, xi2, dim, bx, bvol, bnormal, bdepth,
+                                                                 borigin, binv, bdims, bstrides, bstart, h, kind, kw,
+                                                                 c_adh, cand, rec_idx, rec_w, rec_g, pos, end)
         rho[i] = s + rho0 * sw
         gb[i, 0] = b0
         gb[i, 1] = b1
@@ -154,6 +170,7 @@ def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, bx, bvol,
             # floor: a particle whose only neighbours sit at the edge of the support would get an
             # unbounded factor from vanishing gradients (den_min: 1/10 of a full lattice's sum)
             alpha[i] = 1.0 / max(den, den_min)
+    return pos - base_rec  # records written (more than cap: the region overflowed, nothing is lost but time)
 
 
 @nb.njit(inline="always", fastmath=True, cache=True)

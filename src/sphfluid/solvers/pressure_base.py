@@ -235,7 +235,7 @@ class ParticleSolver(Solver):
                 self._work["pv"] = np.zeros(cap, dtype=np.float32)
             self.pidx, self.pf, self.pv = self._work["pidx"], self._work["pf"], self._work["pv"]
             density_pass(state.x, state.mass, neighbors.nbr, neighbors.nbr_count, self.period, kern,
-                         params.rest_density, b, c_adh if beta > 0 else 0.0, rho, self.gb, self.bvisc,
+                         params.rest_density, b, self.pairs, c_adh if beta > 0 else 0.0, rho, self.gb, self.bvisc,
                          self.badh, self.bcount, self.ncount, self.alpha, self.pair_start, self.pidx, self.pf,
                          0.1 * self.lattice_gradient_sum(params), self.pv)
             # the viscous pair weights hold for these positions (until the state's step changes)
@@ -243,10 +243,10 @@ class ParticleSolver(Solver):
         else:
             self._pv_for = None
             density_pass(state.x, state.mass, neighbors.nbr, neighbors.nbr_count, self.period, kern,
-                         params.rest_density, b, c_adh if beta > 0 else 0.0, rho, self.gb, self.bvisc,
+                         params.rest_density, b, self.pairs, c_adh if beta > 0 else 0.0, rho, self.gb, self.bvisc,
                          self.badh, self.bcount, self.ncount)
-        # the boundary particles' own densities (their pressure, boundary/akinci2012.py)
-        self.pairs.build(state.x, self.bcount, b, kern)
+        # the boundary particles' own densities (their pressure, boundary/akinci2012.py); the pairs
+        # were recorded by the density pass
         self.rho_b = self.buf("rho_b", b.n)
         boundary_density_pass(self.pairs, b, state.mass, params.rest_density, self.rho_b)
 
