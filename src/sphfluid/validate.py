@@ -456,12 +456,17 @@ def case_incompressibility(solver="dfsph", out=Path("."), spacing=0.05, **kw) ->
     linear prediction misses (particles move). With the average criterion alone (BK17) the
     average stays below 0.1 % but single particles reach a few per cent where the
     spreading water hits the side walls; the case therefore also bounds the largest
-    predicted compression (dfsph_max_density_tolerance = 0.3 %) and uses CFL 0.1.
+    predicted compression (dfsph_max_density_tolerance = 0.3 %) and uses CFL 0.07.
+
+    The largest error is one particle's spike in one step, and round-off decides where it
+    falls: sampled over four CFL numbers within 1 % of each value (2026-12-18), CFL 0.1 gave
+    0.0048-0.0134 (one of four above 1 %; a tighter bound on the predicted compression, 0.2
+    or 0.1 %, did not remove the spikes: 0.0051-0.0105), CFL 0.07 gave 0.0031-0.0045.
     """
     from .bench_solvers import dam_break_scene  # noqa: PLC0415
 
     res = CaseResult("incompressibility")
-    params = dict(dfsph_max_density_tolerance=0.3, cfl_number=0.1)
+    params = dict(dfsph_max_density_tolerance=0.3, cfl_number=0.07)
     params.update(kw)
     sim = _sim(dam_break_scene(solver, spacing, **params))
     rec = []
