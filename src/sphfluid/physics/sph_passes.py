@@ -28,11 +28,10 @@ import numba as nb
 import numpy as np
 
 from .. import parallel
-from ..indexing import DIM_TAGS, U
 from ..boundary.akinci2012 import VISC_EPS, boundary_sums
+from ..indexing import DIM_TAGS, U
 from .collide import SAFE_FASTMATH, collide_one, count_non_finite
 from .kernels_cubic import cohesion_w, kernel_f, kernel_w
-
 
 
 @nb.njit(inline="always", fastmath=True, cache=True)
