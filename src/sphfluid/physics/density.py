@@ -10,6 +10,7 @@ import numba as nb
 import numpy as np
 
 from .. import parallel
+from ..indexing import U
 
 
 def density_poly6_linear_eos(x, mass, nbr, nbr_count, h, c_poly6, k, rho0, rho, p, negative_factor=1.0):
@@ -89,6 +90,10 @@ def _lists_density_range(xs, h2, cell_id, cell_start, cell_particles, row_offset
     # does gave nothing here (measured)
     dim = 2 if dim_tag.ndim == 2 else xs.shape[1]
     width = nbr.shape[1]
+    ud = U(dim)  # the candidate loop: unsigned indices into flat views (sphfluid/indexing.py)
+    uw = U(width)
+    xsf = xs.reshape(xs.size)
+    nbrf = nbr.reshape(nbr.size)
     n_rows = row_offsets.shape[0]
     w0 = c_poly6 * h2 * h2 * h2  # W_poly6(0)
     inv_rho0 = 1.0 / rho0
@@ -103,21 +108,24 @@ def _lists_density_range(xs, h2, cell_id, cell_start, cell_particles, row_offset
         x2 = xs[s, 2] if dim == 3 else 0.0
         cnt = 0
         dens = mass[i] * w0
+        us = U(s)
+        row = U(i) * uw
         for o in range(n_rows):
             c = ci + row_offsets[o]
-            for t in range(cell_start[c - 1], cell_start[c + 2]):
-                if t == s:
+            for t in range(U(cell_start[c - 1]), U(cell_start[c + 2])):
+                if t == us:
                     continue
-                d0 = x0 - xs[t, 0]
-                d1 = x1 - xs[t, 1]
+                u = ud * t
+                d0 = x0 - xsf[u]
+                d1 = x1 - xsf[u + U(1)]
                 r2 = d0 * d0 + d1 * d1
                 if dim == 3:
-                    d2 = x2 - xs[t, 2]
+                    d2 = x2 - xsf[u + U(2)]
                     r2 += d2 * d2
                 if r2 < h2:
                     j = cell_particles[t]
                     if cnt < width:
-                        nbr[i, cnt] = j
+                        nbrf[row + U(cnt)] = j
                     cnt += 1
                     q = h2 - r2
                     dens += mass[j] * c_poly6 * q * q * q
@@ -156,6 +164,10 @@ def _lists_density_compact_range(xs, h2, cell_id, cell_start, cell_particles, ro
     dim = xs.shape[1]
     last = nbr.shape[1] - 1
     n_rows = row_offsets.shape[0]
+    ud = U(dim)  # the candidate loop: unsigned indices into flat views (sphfluid/indexing.py)
+    uw = U(nbr.shape[1])
+    xsf = xs.reshape(xs.size)
+    nbrf = nbr.reshape(nbr.size)
     w0 = c_poly6 * h2 * h2 * h2  # W_poly6(0)
     inv_rho0 = 1.0 / rho0
     r2_of = np.empty(last + 1)
@@ -169,19 +181,22 @@ def _lists_density_compact_range(xs, h2, cell_id, cell_start, cell_particles, ro
         x1 = xs[s, 1]
         x2 = xs[s, 2] if dim == 3 else 0.0
         cnt = 0
+        us = U(s)
+        row = U(i) * uw
         for o in range(n_rows):
             c = ci + row_offsets[o]
-            for t in range(cell_start[c - 1], cell_start[c + 2]):
-                if t == s:
+            for t in range(U(cell_start[c - 1]), U(cell_start[c + 2])):
+                if t == us:
                     continue
-                d0 = x0 - xs[t, 0]
-                d1 = x1 - xs[t, 1]
+                u = ud * t
+                d0 = x0 - xsf[u]
+                d1 = x1 - xsf[u + U(1)]
                 r2 = d0 * d0 + d1 * d1
                 if dim == 3:
-                    d2 = x2 - xs[t, 2]
+                    d2 = x2 - xsf[u + U(2)]
                     r2 += d2 * d2
                 slot = min(cnt, last)  # a full row counts as overflow (NeighborGrid.update_with)
-                nbr[i, slot] = cell_particles[t]
+                nbrf[row + U(slot)] = cell_particles[t]
                 r2_of[slot] = r2
                 cnt += r2 < h2
         nbr_count[i] = cnt

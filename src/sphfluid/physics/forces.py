@@ -34,6 +34,7 @@ import numba as nb
 import numpy as np
 
 from .. import parallel
+from ..indexing import U
 from .collide import SAFE_FASTMATH, collide_one
 
 _NO_GEOMETRY = (np.zeros(3), np.ones(3), np.zeros((0, 4)), np.zeros(1, dtype=np.int64), np.zeros((0, 4)))
@@ -74,6 +75,11 @@ def _forces_range(dim_tag, x, v, vol, rho, p, nbr, nbr_count, h, c_poly6, c_spik
     # bits; 3D keeps the run-time x.shape[1] (16.6 ms either way), as the fused search kernels
     # of density.py do, where the constant made 3D slower
     dim = 2 if dim_tag.ndim == 2 else x.shape[1]
+    ud = U(dim)  # the pair loop: unsigned indices into flat views (sphfluid/indexing.py)
+    xf = x.reshape(x.size)
+    vf = v.reshape(v.size)
+    nbrf = nbr.reshape(nbr.size)
+    width = U(nbr.shape[1])
     h2 = h * h
     g0 = gravity[0]
     g1 = gravity[1]
@@ -109,14 +115,16 @@ def _forces_range(dim_tag, x, v, vol, rho, p, nbr, nbr_count, h, c_poly6, c_spik
         n1 = 0.0
         n2 = 0.0
         lapc = vol[i] * lap_self
-        for t in range(nbr_count[i]):
-            j = nbr[i, t]
-            d0 = xi0 - x[j, 0]
-            d1 = xi1 - x[j, 1]
+        row = U(i) * width
+        for t in range(U(nbr_count[i])):
+            j = U(nbrf[row + t])
+            u = ud * j
+            d0 = xi0 - xf[u]
+            d1 = xi1 - xf[u + U(1)]
             r2 = d0 * d0 + d1 * d1
             d2 = 0.0
             if dim == 3:
-                d2 = xi2 - x[j, 2]
+                d2 = xi2 - xf[u + U(2)]
                 r2 += d2 * d2
             if r2 >= h2:
                 continue
@@ -132,10 +140,10 @@ def _forces_range(dim_tag, x, v, vol, rho, p, nbr, nbr_count, h, c_poly6, c_spik
                 fp2 += sp * d2
             # viscosity: m_j (v_j - v_i) / rho_j lap W_visc,  lap W_visc = c (h - r)
             vl = vol_j * c_visc_lap * hr
-            fv0 += vl * (v[j, 0] - vi0)
-            fv1 += vl * (v[j, 1] - vi1)
+            fv0 += vl * (vf[u] - vi0)
+            fv1 += vl * (vf[u + U(1)] - vi1)
             if dim == 3:
-                fv2 += vl * (v[j, 2] - vi2)
+                fv2 += vl * (vf[u + U(2)] - vi2)
             # colour field: grad W_poly6 = -6 c (h^2 - r^2)^2 r_vec,  lap = -6 c (h^2 - r^2)(dim (h^2 - r^2) - 4 r^2)
             cg = -6.0 * vol_j * c_poly6 * q
             n0 += cg * q * d0
