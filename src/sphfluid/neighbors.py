@@ -116,8 +116,8 @@ def row_span(o, c, f0, f1, f2, cell, reach):
 
 # no fastmath: the r^2 < h^2 test must round exactly as the brute-force reference does
 @nb.njit(nogil=True, cache=True)
-def _build_lists(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag, lo, cell,
-                 dims_inner, start, stop):
+def _build_lists(xs, xsf, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbrf, nbr_count, dim_tag, lo,
+                 cell, dims_inner, start, stop):
     """Fill nbr/nbr_count for sorted slots [start, stop); return the largest count (>= width: overflow).
 
     ``xs`` holds the positions in cell order (xs[s] = x[cell_particles[s]]), and the three
@@ -139,9 +139,7 @@ def _build_lists(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, 
     reach = h2 * (1.0 + 1e-9)  # a cell at least this far (squared) holds no neighbour; the margin covers round-off
     inv_cell = 1.0 / cell
     # the candidate loop indexes flat views with unsigned integers (sphfluid/indexing.py)
-    ud = U(dim)
-    xsf = xs.reshape(xs.size)
-    nbrf = nbr.reshape(nbr.size)
+    ud = U(dim)  # xsf, nbrf: flat views of xs and nbr
     width = U(nbr.shape[1])
     worst = 0
     for s in range(start, stop):
@@ -259,8 +257,8 @@ class NeighborGrid:
     def update_with(self, kernel, x: np.ndarray, *extra) -> list:
         """Rebuild with a custom list-building range kernel that also computes something per particle.
 
-        ``kernel(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag,
-        lo, cell, dims_inner, *extra, start, stop)`` (``dim_tag``: see ``__init__``; the last three
+        ``kernel(xs, xs_flat, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_flat,
+        nbr_count, dim_tag, lo, cell, dims_inner, *extra, start, stop)`` (``dim_tag``: see ``__init__``; the last three
         for :func:`cell_offsets`) must fill the lists exactly as ``_build_lists`` does and return
         the largest neighbour count first (alone or as the first item of a tuple); a solver uses
         this to fuse its first neighbour pass (e.g. density) into the search. Returns the
@@ -268,9 +266,12 @@ class NeighborGrid:
         """
         self.sort(x)
         while True:
-            parts = parallel.run(kernel, x.shape[0], self._xs, self.h * self.h, self.cell_id, self.cell_start,
-                                 self.cell_particles, self.row_offsets, self.nbr, self.nbr_count, self.dim_tag,
-                                 self.lower, self.cell, self.dims_inner, *extra)
+            # the flat views beside xs and nbr: a reshape inside each kernel costs ~0.05 s of compile
+            # time per kernel on a cold cache (sphfluid/indexing.py)
+            parts = parallel.run(kernel, x.shape[0], self._xs, self._xs.reshape(-1), self.h * self.h, self.cell_id,
+                                 self.cell_start, self.cell_particles, self.row_offsets, self.nbr,
+                                 self.nbr.reshape(-1), self.nbr_count, self.dim_tag, self.lower, self.cell,
+                                 self.dims_inner, *extra)
             worst = max(q[0] if isinstance(q, tuple) else q for q in parts)
             # a full row counts as overflow: the branch-free search writes every candidate to the
             # next free slot, so the last slot of a full row may hold a rejected candidate

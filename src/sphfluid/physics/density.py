@@ -81,7 +81,8 @@ def lists_and_density_poly6(grid, x, mass, h, c_poly6, k, rho0, rho, p, negative
 # no fastmath: the r^2 < h^2 test must round exactly as neighbors._build_lists (and the
 # brute-force reference) does, so the lists are the same
 @nb.njit(nogil=True, cache=True)
-def _lists_density_range(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag, lo,
+def _lists_density_range(xs, xsf, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbrf,
+                         nbr_count, dim_tag, lo,
                          cell, dims_inner, mass, c_poly6, k, rho0, negative_factor, rho, p, start, stop):
     # the dimension a compile-time constant in 2D only: measured on one thread, 2D 10k 1.058 -> 1.020
     # ms (step 300) and 2.249 -> 2.157 ms (step 3000), but 3D 50k 36.1 -> 39.5 ms, so 3D keeps
@@ -90,10 +91,8 @@ def _lists_density_range(xs, h2, cell_id, cell_start, cell_particles, row_offset
     # does gave nothing here (measured)
     dim = 2 if dim_tag.ndim == 2 else xs.shape[1]
     width = nbr.shape[1]
-    ud = U(dim)  # the candidate loop: unsigned indices into flat views (sphfluid/indexing.py)
+    ud = U(dim)  # the candidate loop: unsigned indices into the flat views xsf, nbrf (sphfluid/indexing.py)
     uw = U(width)
-    xsf = xs.reshape(xs.size)
-    nbrf = nbr.reshape(nbr.size)
     n_rows = row_offsets.shape[0]
     w0 = c_poly6 * h2 * h2 * h2  # W_poly6(0)
     inv_rho0 = 1.0 / rho0
@@ -146,7 +145,8 @@ def _lists_density_range(xs, h2, cell_id, cell_start, cell_particles, row_offset
 # no fastmath, and the density summed in the same order with the same expression as
 # _lists_density_range: the two kernels give bitwise the same lists, rho and p
 @nb.njit(nogil=True, cache=True)
-def _lists_density_compact_range(xs, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_count, dim_tag,
+def _lists_density_compact_range(xs, xsf, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbrf,
+                                 nbr_count, dim_tag,
                                  lo, cell, dims_inner, mass, c_poly6, k, rho0, negative_factor, rho, p, start,
                                  stop):
     """:func:`_lists_density_range` with the branch-free search of neighbors._build_lists.
@@ -164,10 +164,8 @@ def _lists_density_compact_range(xs, h2, cell_id, cell_start, cell_particles, ro
     dim = xs.shape[1]
     last = nbr.shape[1] - 1
     n_rows = row_offsets.shape[0]
-    ud = U(dim)  # the candidate loop: unsigned indices into flat views (sphfluid/indexing.py)
+    ud = U(dim)  # the candidate loop: unsigned indices into the flat views xsf, nbrf (sphfluid/indexing.py)
     uw = U(nbr.shape[1])
-    xsf = xs.reshape(xs.size)
-    nbrf = nbr.reshape(nbr.size)
     w0 = c_poly6 * h2 * h2 * h2  # W_poly6(0)
     inv_rho0 = 1.0 / rho0
     r2_of = np.empty(last + 1)

@@ -48,7 +48,7 @@ def muller_accelerations(x, v, mass, rho, p, nbr, nbr_count, h, c_poly6, c_spiky
     parallel.run(_forces_range, x.shape[0], _DIM_TAG[x.shape[1]], x, v, mass / rho, rho, p, nbr, nbr_count, h,
                  c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold, gravity, push, a, False, 0.0,
                  lower[:x.shape[1]], upper[:x.shape[1]], planes, poly_start, spheres, 0.0, x, v, x.view(np.int64),
-                 v.view(np.int64))
+                 v.view(np.int64), x.reshape(-1), v.reshape(-1), nbr.reshape(-1))
 
 
 def muller_step(x, v, mass, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold,
@@ -60,7 +60,7 @@ def muller_step(x, v, mass, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_
     parts = parallel.run(_forces_range, x.shape[0], _DIM_TAG[x.shape[1]], x, v, mass / rho, rho, p, nbr, nbr_count,
                          h, c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold, gravity, push, a, True, dt, lower,
                          upper, planes, poly_start, spheres, restitution, x_out, v_out, x_out.view(np.int64),
-                         v_out.view(np.int64))
+                         v_out.view(np.int64), x.reshape(-1), v.reshape(-1), nbr.reshape(-1))
     return max(q[0] for q in parts), sum(q[1] for q in parts)
 
 
@@ -69,16 +69,13 @@ def muller_step(x, v, mass, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_
 @nb.njit(nogil=True, fastmath=SAFE_FASTMATH, cache=True)
 def _forces_range(dim_tag, x, v, vol, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold,
                   gravity, push, a, integrate, dt, lower, upper, planes, poly_start, spheres, restitution,
-                  x_out, v_out, x_bits, v_bits, start, stop):
+                  x_out, v_out, x_bits, v_bits, xf, vf, nbrf, start, stop):
     # the dimension a compile-time constant in 2D (an array of dim axes, _DIM_TAG): 2D 10k
     # 1.060 -> 1.017 ms (step 300) and 1.199 -> 1.149 ms (step 3000) on one thread, the same
     # bits; 3D keeps the run-time x.shape[1] (16.6 ms either way), as the fused search kernels
     # of density.py do, where the constant made 3D slower
     dim = 2 if dim_tag.ndim == 2 else x.shape[1]
-    ud = U(dim)  # the pair loop: unsigned indices into flat views (sphfluid/indexing.py)
-    xf = x.reshape(x.size)
-    vf = v.reshape(v.size)
-    nbrf = nbr.reshape(nbr.size)
+    ud = U(dim)  # the pair loop: unsigned indices into xf, vf, nbrf, flat views of x, v, nbr (sphfluid/indexing.py)
     width = U(nbr.shape[1])
     h2 = h * h
     g0 = gravity[0]
