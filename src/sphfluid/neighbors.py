@@ -258,8 +258,9 @@ class NeighborGrid:
         """Rebuild with a custom list-building range kernel that also computes something per particle.
 
         ``kernel(xs, xs_flat, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_flat,
-        nbr_count, dim_tag, lo, cell, dims_inner, *extra, start, stop)`` (``dim_tag``: see ``__init__``; the last three
-        for :func:`cell_offsets`) must fill the lists exactly as ``_build_lists`` does and return
+        nbr_count, dim_tag, lo, cell, dims_inner, *extra, start, stop)`` (``xs_flat``, ``nbr_flat``:
+        flat views of xs and nbr; ``dim_tag``: see ``__init__``; the last three for
+        :func:`cell_offsets`) must fill the lists exactly as ``_build_lists`` does and return
         the largest neighbour count first (alone or as the first item of a tuple); a solver uses
         this to fuse its first neighbour pass (e.g. density) into the search. Returns the
         per-thread results of the final (non-overflowing) pass.

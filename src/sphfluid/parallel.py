@@ -108,7 +108,8 @@ def run(func: Callable[..., Any], n: int, *args: Any) -> list[Any]:
 
 def run_indexed(func: Callable[..., Any], n: int, *args: Any) -> list[Any]:
     """As :func:`run`, calling ``func(*args, k, start, stop)`` with k the range's index (0 .. ranges - 1):
-    for a pass that appends a variable number of records per particle into a region of its own."""
+    for a pass that appends a variable number of records per particle into a region of its own (at most
+    :func:`threads` ranges)."""
     return _run(func, n, args, True)
 
 
@@ -134,8 +135,3 @@ def _run(func, n, args, indexed):
     if error is not None:
         raise error
     return out
-
-
-def max_ranges() -> int:
-    """The most ranges :func:`run` splits a pass into (the region count of :func:`run_indexed`)."""
-    return _threads

@@ -34,18 +34,17 @@ import numba as nb
 import numpy as np
 
 from .. import parallel
-from ..indexing import U
+from ..indexing import DIM_TAGS, U
 from .collide import SAFE_FASTMATH, collide_one
 
 _NO_GEOMETRY = (np.zeros(3), np.ones(3), np.zeros((0, 4)), np.zeros(1, dtype=np.int64), np.zeros((0, 4)))
-_DIM_TAG = {2: np.zeros((1, 1)), 3: np.zeros((1, 1, 1))}  # see _forces_range
 
 
 def muller_accelerations(x, v, mass, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_lap,
                          mu, sigma, threshold, gravity, push, a):
     """Write a_i for every particle. gravity is (3,); push is (center x, y, z, radius, signed strength)."""
     lower, upper, planes, poly_start, spheres = _NO_GEOMETRY
-    parallel.run(_forces_range, x.shape[0], _DIM_TAG[x.shape[1]], x, v, mass / rho, rho, p, nbr, nbr_count, h,
+    parallel.run(_forces_range, x.shape[0], DIM_TAGS[x.shape[1]], x, v, mass / rho, rho, p, nbr, nbr_count, h,
                  c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold, gravity, push, a, False, 0.0,
                  lower[:x.shape[1]], upper[:x.shape[1]], planes, poly_start, spheres, 0.0, x, v, x.view(np.int64),
                  v.view(np.int64), x.reshape(-1), v.reshape(-1), nbr.reshape(-1))
@@ -57,7 +56,7 @@ def muller_step(x, v, mass, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_
 
     Returns (max finite speed^2 after the step, number of particles with non-finite results).
     """
-    parts = parallel.run(_forces_range, x.shape[0], _DIM_TAG[x.shape[1]], x, v, mass / rho, rho, p, nbr, nbr_count,
+    parts = parallel.run(_forces_range, x.shape[0], DIM_TAGS[x.shape[1]], x, v, mass / rho, rho, p, nbr, nbr_count,
                          h, c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold, gravity, push, a, True, dt, lower,
                          upper, planes, poly_start, spheres, restitution, x_out, v_out, x_out.view(np.int64),
                          v_out.view(np.int64), x.reshape(-1), v.reshape(-1), nbr.reshape(-1))
@@ -70,7 +69,7 @@ def muller_step(x, v, mass, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_
 def _forces_range(dim_tag, x, v, vol, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold,
                   gravity, push, a, integrate, dt, lower, upper, planes, poly_start, spheres, restitution,
                   x_out, v_out, x_bits, v_bits, xf, vf, nbrf, start, stop):
-    # the dimension a compile-time constant in 2D (an array of dim axes, _DIM_TAG): 2D 10k
+    # the dimension a compile-time constant in 2D (an array of dim axes, indexing.DIM_TAGS): 2D 10k
     # 1.060 -> 1.017 ms (step 300) and 1.199 -> 1.149 ms (step 3000) on one thread, the same
     # bits; 3D keeps the run-time x.shape[1] (16.6 ms either way), as the fused search kernels
     # of density.py do, where the constant made 3D slower

@@ -68,7 +68,7 @@ def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, 
     if pv is None:
         pv = np.zeros(1, dtype=np.float32)
     while True:
-        rec_idx, rec_w, rec_g, cap = pairs.records(parallel.max_ranges(), x.shape[1])
+        rec_idx, rec_w, rec_g, cap = pairs.records(parallel.threads(), x.shape[1])
         written = parallel.run_indexed(
             _density_range, x.shape[0], x, mass, nbr, nbr_count, period, kern.h, kern.kind, kern.w_norm,
             rest_density, *boundary.args(), c_adh, want, den_min, pair_start, pidx, pf, pv, rho, gb, bvisc, badh,
@@ -213,7 +213,7 @@ def pressure_velocity_range(v, k, kappa, kb, pair_start, pidx, pf, gb, fb_start,
     dim = U(nd)
     vf = v.reshape(v.size)
     gf = pf.reshape(pf.size)
-    bf = fb_g.reshape(fb_g.size)
+    fbg = fb_g.reshape(fb_g.size)
     for i in range(start, stop):
         ki = k[i]
         s0 = ki * gb[i, 0]
@@ -222,10 +222,10 @@ def pressure_velocity_range(v, k, kappa, kb, pair_start, pidx, pf, gb, fb_start,
         for p in range(U(fb_start[i]), U(fb_start[i + 1])):
             kbp = kb[U(fb_idx[p])]
             q = dim * p
-            s0 += kbp * bf[q]
-            s1 += kbp * bf[q + U(1)]
+            s0 += kbp * fbg[q]
+            s1 += kbp * fbg[q + U(1)]
             if nd == 3:
-                s2 += kbp * bf[q + U(2)]
+                s2 += kbp * fbg[q + U(2)]
         for p in range(U(pair_start[i]), U(pair_start[i + 1])):
             ks = ki + k[U(pidx[p])]
             q = dim * p
