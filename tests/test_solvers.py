@@ -71,6 +71,33 @@ def test_kernel_normalised_compact_and_smooth(dim, kind, h):
     np.testing.assert_allclose(g, k.dW(rr) * v / rr, rtol=1e-12)
 
 
+@pytest.mark.parametrize("kind", (CUBIC, WENDLAND))
+def test_gradient_factor_from_a_given_reciprocal_radius_is_the_kernels(kind):
+    """kernel_f_inv (the hot loops' division-free form, 1 / r given) equals kernel_f over the support,
+    across the cubic spline's seam at h/2, and stays finite at r = 0 with the loops' 1 / (r + TINY)."""
+    import numba as nb
+
+    from sphfluid.physics.kernels_cubic import TINY, kernel_f, kernel_f_inv
+
+    @nb.njit
+    def both(r, h, kind, k):
+        a = np.empty(r.shape[0])
+        b = np.empty(r.shape[0])
+        for i in range(r.shape[0]):
+            a[i] = kernel_f(r[i], h, kind, k)
+            b[i] = kernel_f_inv(r[i], 1.0 / (r[i] + TINY), h, kind, k)
+        return a, b
+
+    h = 0.05
+    k = SplineKernel.make(kind, 3, h)
+    r = np.concatenate([[0.0], np.linspace(1e-4, 1.2, 301) * h, [0.5 * h, np.nextafter(0.5 * h, 1.0)]])
+    a, b = both(r, h, kind, k.w_norm)
+    assert np.isfinite(b).all()
+    # the same formula, rearranged: agreement to round-off (1e-12 of the largest factor)
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-12 * np.abs(a).max())
+    assert b[r >= h].tolist() == [0.0] * int((r >= h).sum())
+
+
 def test_cohesion_moment_positive_and_scales():
     # the cohesion kernel attracts on balance, and its moment scales as h^(dim + 2 - 9 + 6) ...
     for dim in (2, 3):

@@ -71,7 +71,7 @@ import numpy as np
 
 from .. import parallel
 from ..indexing import U
-from ..physics.kernels_cubic import SplineKernel, adhesion_w, kernel_f, kernel_w
+from ..physics.kernels_cubic import TINY, SplineKernel, adhesion_w, kernel_f_inv, kernel_w
 
 # Morris et al. 1997's regulariser of 1 / r^2 in the viscous term: eta^2 = 0.01 h^2
 VISC_EPS = 0.01
@@ -131,10 +131,29 @@ class BoundaryParticles:
             self._max_candidates = max(1, 3 ** dim * full)
         return self._max_candidates
 
+    @property
+    def near(self) -> np.ndarray:
+        """(n_cells,) uint8: 1 where the 3^dim cells around a cell hold a boundary particle. A fluid
+        particle whose cell is 0 here has no boundary neighbour, and :func:`boundary_sums` returns
+        after one load instead of scanning 3^(dim-1) empty rows (most of a dam break's particles:
+        measured at t = 0.4 s of the bench scene, 52 000 of 64 000)."""
+        if getattr(self, "_near", None) is None:
+            occupied = (np.diff(self.cell_start) > 0).reshape(tuple(int(d) for d in self.dims[::-1]))
+            near = occupied.copy()
+            for axis in range(self.x.shape[1]):  # grow by one cell along each used axis (z, y, x in array order)
+                a = 2 - axis
+                grown = near.copy()
+                # np.roll wraps around the grid's outer cells: a superset, never a missed neighbour
+                grown |= np.roll(near, 1, axis=a)
+                grown |= np.roll(near, -1, axis=a)
+                near = grown
+            self._near = np.ascontiguousarray(near.reshape(-1), dtype=np.uint8)
+        return self._near
+
     def args(self):
         """The arrays the Numba passes take, in :func:`boundary_sums`' order."""
         return (self.x, self.volume, self.normal, self.depth, self.origin, self.inv_cell, self.dims, self.strides,
-                self.cell_start)
+                self.cell_start, self.near)
 
 
 # --- sampling ------------------------------------------------------------------------------
@@ -522,7 +541,7 @@ def _grid_density(x0, x1, x2, dim, bx, bvol, origin, inv_cell, dims, strides, ce
 # --- the fluid's view of the boundary: one inlined loop over the static grid -------------------
 
 @nb.njit(inline="always", fastmath=True, cache=True)
-def boundary_sums(x0, x1, x2, dim, bx, bvol, bnormal, bdepth, origin, inv_cell, dims, strides, cell_start, h,
+def boundary_sums(x0, x1, x2, dim, bx, bvol, bnormal, bdepth, origin, inv_cell, dims, strides, cell_start, near, h,
                   kind, kw, c_adh, cand, rec_idx, rec_w, rec_g, pos, end):
     """Sums over the boundary neighbours b of a fluid particle at (x0, x1, x2), and its pair records.
 
@@ -555,6 +574,8 @@ def boundary_sums(x0, x1, x2, dim, bx, bvol, bnormal, bdepth, origin, inv_cell, 
     cx = min(max(int((x0 - origin[0]) * inv_cell), 1), dims[0] - 2)
     cy = min(max(int((x1 - origin[1]) * inv_cell), 1), dims[1] - 2)
     cz = min(max(int((x2 - origin[2]) * inv_cell), 1), dims[2] - 2) if dim == 3 else 0
+    if near[cx + cy * strides[1] + cz * strides[2]] == 0:  # no boundary particle in reach (BoundaryParticles.near)
+        return 0, sw, g0, g1, g2, sv, a0, a1, a2, pos
     z0 = -1 if dim == 3 else 0
     z1 = 2 if dim == 3 else 1
     h2 = h * h
@@ -590,7 +611,9 @@ def boundary_sums(x0, x1, x2, dim, bx, bvol, bnormal, bdepth, origin, inv_cell, 
         vb = bvol[t]
         w = kernel_w(r, h, kind, kw)
         sw += vb * w
-        f = vb * kernel_f(r, h, kind, kw)
+        r2e = r2 + eps2
+        dd = 1.0 / (r * r2e + TINY)  # 1 / r and 1 / (r^2 + eta^2) from one division (kernels_cubic.py)
+        f = vb * kernel_f_inv(r, dd * r2e, h, kind, kw)
         e0 = f * d0
         e1 = f * d1
         e2 = f * d2
@@ -609,7 +632,7 @@ def boundary_sums(x0, x1, x2, dim, bx, bvol, bnormal, bdepth, origin, inv_cell, 
         beta = MORRIS_BETA_MAX
         if di > 0.0 and 1.0 + bdepth[t] / di < beta:
             beta = 1.0 + bdepth[t] / di
-        sv += beta * f * r2 / (r2 + eps2)
+        sv += beta * f * r2 * (dd * r)
         if c_adh > 0.0 and r > 0.0:
             s = vb * adhesion_w(r, h, c_adh) / r
             a0 += s * d0

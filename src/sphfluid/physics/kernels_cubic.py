@@ -117,6 +117,22 @@ def kernel_f(r, h, kind, k):
     return -20.0 * k * e * e * e / (h * h)
 
 
+# On this machine's cores (AMD Zen 3) divisions and square roots share one unit that takes
+# several cycles per operation, so the hot pair loops ration them: kernel_f's outer piece
+# divides by q, and a caller that holds 1/r already uses kernel_f_inv instead.
+TINY = 1e-300  # added to a divisor that is 0 at r = 0 (coincident particles): 1 / TINY is finite
+@nb.njit(inline="always", fastmath=True, cache=True)
+def kernel_f_inv(r, inv_r, h, kind, k):
+    """kernel_f(r, h, kind, k) given inv_r = 1 / r (any finite value at r = 0): no division of its own."""
+    q = r / h  # h is loop-invariant: a multiplication by 1 / h after LLVM's hoisting
+    e = max(1.0 - q, 0.0)
+    if kind == CUBIC:
+        inner = 6.0 * (3.0 * q - 2.0)
+        outer = -6.0 * e * e * h * inv_r  # -6 (1 - q)^2 / q
+        return k / (h * h) * (inner if q <= 0.5 else outer)
+    return -20.0 * k * e * e * e / (h * h)
+
+
 @nb.njit(cache=True)
 def _eval_w(r, h, kind, k):
     out = np.empty(r.shape[0])

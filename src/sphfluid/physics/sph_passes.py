@@ -31,7 +31,7 @@ from .. import parallel
 from ..boundary.akinci2012 import VISC_EPS, boundary_sums
 from ..indexing import DIM_TAGS, U
 from .collide import SAFE_FASTMATH, collide_one, count_non_finite
-from .kernels_cubic import cohesion_w, kernel_f, kernel_w
+from .kernels_cubic import TINY, cohesion_w, kernel_f, kernel_f_inv, kernel_w
 
 
 @nb.njit(inline="always", fastmath=True, cache=True)
@@ -82,7 +82,7 @@ def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
 def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, bx, bvol, bnormal, bdepth, borigin, binv,
-                   bdims, bstrides, bstart, c_adh, want, den_min, pair_start, pidx, pf, pv, rho, gb, bvisc, badh, bcount,
+                   bdims, bstrides, bstart, bnear, c_adh, want, den_min, pair_start, pidx, pf, pv, rho, gb, bvisc, badh, bcount,
                    ncount, alpha, dim_tag, max_cand, rec_idx, rec_w, rec_g, cap, k, start, stop):
     dim = dim_tag.ndim  # a compile-time constant (sphfluid/indexing.py)
     ud = U(dim)
@@ -126,11 +126,16 @@ def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, bx, bvol,
             mj = mass[j]
             s += mj * kernel_w(r, h, kind, kw)
             if want:
-                fk = kernel_f(r, h, kind, kw)
+                # one division for both 1 / r (the gradient) and 1 / (r^2 + eta^2) (the viscous weight):
+                # dd = 1 / (r (r^2 + eta^2)); divisions are this loop's bottleneck (kernels_cubic.py;
+                # measured at t = 0.4 s of the bench scene, one thread: 41.3 -> 37.6 ms a pass)
+                r2e = r2 + eps2
+                dd = 1.0 / (r * r2e + TINY)
+                fk = kernel_f_inv(r, dd * r2e, h, kind, kw)
                 f = mj * inv_rho0 * fk
                 q = base + t
                 if want_pv:
-                    pv[q] = mj * fk * r2 / (r2 + eps2)
+                    pv[q] = mj * fk * r2 * (dd * r)
                 g0 = f * d0
                 g1 = f * d1
                 g2 = f * d2
@@ -145,8 +150,9 @@ def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, bx, bvol,
                 sg2 += g2
                 s2 += g0 * g0 + g1 * g1 + g2 * g2
         cnt, sw, b0, b1, b2, sv, a0, a1, a2, pos = boundary_sums(xi0, xi1, xi2, dim, bx, bvol, bnormal, bdepth,
-                                                                 borigin, binv, bdims, bstrides, bstart, h, kind, kw,
-                                                                 c_adh, cand, rec_idx, rec_w, rec_g, pos, end)
+                                                                 borigin, binv, bdims, bstrides, bstart, bnear, h,
+                                                                 kind, kw, c_adh, cand, rec_idx, rec_w, rec_g, pos,
+                                                                 end)
         rho[i] = s + rho0 * sw
         gb[i, 0] = b0
         gb[i, 1] = b1
