@@ -665,6 +665,42 @@ def _project_range(fb_idx, fb_g, push_normal, fb_gn, start, stop):
             fb_gn[p, 2] = s * n2
 
 
+@nb.njit(nogil=True, fastmath=True, cache=True)
+def _project_boundary_major_range(active, bf_start, bf_g, push_normal, bf_gn, start, stop):
+    """bf_gn from bf_g as :func:`_project_range` (the same arithmetic, so bf_gn[q] == fb_gn[bf_pair[q]])."""
+    dim = bf_g.shape[1]
+    for a in range(start, stop):
+        b = active[a]
+        n0 = push_normal[b, 0]
+        n1 = push_normal[b, 1]
+        n2 = push_normal[b, 2] if dim == 3 else 0.0
+        edge = n0 == 0.0 and n1 == 0.0 and n2 == 0.0
+        for q in range(bf_start[b], bf_start[b + 1]):
+            if edge:
+                for d in range(dim):
+                    bf_gn[q, d] = bf_g[q, d]
+                continue
+            s = bf_g[q, 0] * n0 + bf_g[q, 1] * n1
+            if dim == 3:
+                s += bf_g[q, 2] * n2
+            bf_gn[q, 0] = s * n0
+            bf_gn[q, 1] = s * n1
+            if dim == 3:
+                bf_gn[q, 2] = s * n2
+
+
+@nb.njit(nogil=True, cache=True)
+def _boundary_major_range(active, bf_start, bf_pair, fb_g, bf_g, start, stop):
+    """bf_g[q] = fb_g[bf_pair[q]] for the pairs of the active boundary particles [start, stop)."""
+    dim = fb_g.shape[1]
+    for a in range(start, stop):
+        b = active[a]
+        for q in range(bf_start[b], bf_start[b + 1]):
+            p = bf_pair[q]
+            for d in range(dim):
+                bf_g[q, d] = fb_g[p, d]
+
+
 @nb.njit(cache=True)
 def _transpose(fb_start, fb_idx, nb, bf_start, bf_pair, bf_fluid):
     """Group the pairs by boundary particle: pairs of b are bf_pair[bf_start[b]:bf_start[b+1]]."""
@@ -694,6 +730,10 @@ class BoundaryPairs:
     fb_gn      (P, dim)      its part along the boundary particle's push normal (:meth:`project`)
     bf_start   (nb + 1,)     pairs of boundary b, through bf_pair (indices into fb_*)
     bf_pair    (P,)          pair index;  bf_fluid: the fluid particle of that pair
+    bf_g       (P, dim)      fb_g in the order of bf_pair (and bf_gn: fb_gn), for the passes
+                             over boundary particles, which then stream the gradients instead of
+                             gathering them: the bench's boundary residual at t = 0.8 s, one
+                             thread, 1.46 -> 0.92 ms (gathered once a step, in parallel)
     active     (na,)         the boundary particles with at least one pair
     =========  ============  =====================================================
     """
@@ -707,6 +747,8 @@ class BoundaryPairs:
         self.bf_start = np.zeros(1, dtype=np.int64)
         self.bf_pair = np.zeros(0, dtype=np.int64)
         self.bf_fluid = np.zeros(0, dtype=np.int64)
+        self.bf_g = np.zeros((0, 3))
+        self.bf_gn = np.zeros((0, 3))
         self.active = np.zeros(0, dtype=np.int64)
         # the density pass's pair records (:meth:`records`), one region per thread
         self.region_cap = 4096
@@ -752,6 +794,7 @@ class BoundaryPairs:
             self.fb_g = np.zeros((cap, dim))
             self.bf_pair = np.zeros(cap, dtype=np.int64)
             self.bf_fluid = np.zeros(cap, dtype=np.int64)
+            self.bf_g = np.zeros((cap, dim))
         if self.bf_start.shape[0] != boundary.n + 1:
             self.bf_start = np.zeros(boundary.n + 1, dtype=np.int64)
         pos = 0
@@ -765,6 +808,8 @@ class BoundaryPairs:
         # the boundary particles that have fluid neighbours this step (the passes over the boundary
         # skip the others, usually most of them)
         self.active = np.flatnonzero(self.bf_start[1:] > self.bf_start[:-1]).astype(np.int64)
+        parallel.run(_boundary_major_range, self.active.shape[0], self.active, self.bf_start, self.bf_pair,
+                     self.fb_g, self.bf_g)
 
     def project(self, boundary: BoundaryParticles) -> np.ndarray:
         """Fill and return fb_gn, the gradients V_b grad W_ib projected onto each boundary particle's
@@ -774,6 +819,9 @@ class BoundaryPairs:
         total = self.count
         if self.fb_gn.shape != self.fb_g.shape:
             self.fb_gn = np.zeros_like(self.fb_g)
+            self.bf_gn = np.zeros_like(self.fb_g)
         if total:
             parallel.run(_project_range, total, self.fb_idx, self.fb_g, boundary.push_normal, self.fb_gn)
+            parallel.run(_project_boundary_major_range, self.active.shape[0], self.active, self.bf_start, self.bf_g,
+                         boundary.push_normal, self.bf_gn)
         return self.fb_gn

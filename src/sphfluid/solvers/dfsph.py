@@ -155,41 +155,40 @@ def _density_adv_range(v, rho, rho0, target, pair_start, pidx, pf, gb, alpha, cl
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
-def _bnd_alpha_range(active, bf_start, bf_pair, bf_fluid, fb_g, mass, inv_rho0, bvol, den_min, alpha_b, start,
-                     stop):
+def _bnd_alpha_range(active, bf_start, bf_fluid, bg, mass, inv_rho0, bvol, den_min, alpha_b, start, stop):
     """alpha_b = 1 / sum_f V_f V_b |G_bf|^2: a boundary particle cannot move, so only the fluid
-    neighbours' reaction enters its diagonal (the second sum of [BK17] eq. (11)); fb_g holds the
-    gradients V_b G_bf of the solve (BoundaryPairs.fb_g radial, or fb_gn along the wall normal)."""
-    dim = fb_g.shape[1]
+    neighbours' reaction enters its diagonal (the second sum of [BK17] eq. (11)); bg holds the
+    gradients V_b G_bf of the solve in boundary-major order (BoundaryPairs.bf_g radial, or bf_gn
+    along the wall normal)."""
+    dim = bg.shape[1]
     for a in range(start, stop):
         b = active[a]
         s = 0.0
         for q in range(bf_start[b], bf_start[b + 1]):
-            p = bf_pair[q]
-            g2 = fb_g[p, 0] * fb_g[p, 0] + fb_g[p, 1] * fb_g[p, 1]
+            g2 = bg[q, 0] * bg[q, 0] + bg[q, 1] * bg[q, 1]
             if dim == 3:
-                g2 += fb_g[p, 2] * fb_g[p, 2]
+                g2 += bg[q, 2] * bg[q, 2]
             s += mass[bf_fluid[q]] * inv_rho0 / bvol[b] * g2
         alpha_b[b] = 1.0 / max(s, den_min)  # floored as the fluid's (physics/sph_passes.py)
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
-def _bnd_measure_range(active, divergence, v, bf_start, bf_pair, bf_fluid, fb_g, mass, inv_rho0, bvol, rho_b,
-                       alpha_b, clamp, dt, err, k, start, stop):
+def _bnd_measure_range(active, divergence, v, bf_start, bf_fluid, bg, mass, inv_rho0, bvol, rho_b, alpha_b, clamp,
+                       dt, err, k, start, stop):
     """The boundary particles' constraints: D rho_b / D t = sum_f V_f v_f . G_fb (the boundary is at rest;
-    fb_g holds the solve's V_b G_fb, see :func:`_bnd_alpha_range`), and the predicted
+    bg holds the solve's V_b G_fb in boundary-major order, see :func:`_bnd_alpha_range`), and the predicted
     rho_b* / rho0 = rho_b / rho0 + dt D rho_b / D t; residuals and k as for the fluid."""
     dim = v.shape[1]
     ud = U(dim)
     vf = v.reshape(v.size)  # unsigned indices into flat views (sphfluid/indexing.py)
-    gf = fb_g.reshape(fb_g.size)
+    gf = bg.reshape(bg.size)
     total = 0.0
     worst = 0.0
     for a in range(start, stop):
         b = active[a]
         s = 0.0
         for q in range(U(bf_start[b]), U(bf_start[b + 1])):
-            p = ud * U(bf_pair[q])
+            p = ud * q
             f = U(bf_fluid[q])
             u = ud * f
             d = vf[u] * gf[p] + vf[u + U(1)] * gf[p + U(1)]
@@ -263,9 +262,10 @@ class DFSPH(ParticleSolver):
         total, worst = _sum_max(parts)
         b = self.boundary
         if self.pairs.count:
-            g, alpha_b = self._bnd_gradient(divergence)
+            alpha_b = self.alpha_bv if divergence else self.alpha_b
+            g = self._bnd_gradient(divergence)[1]
             bparts = parallel.run(_bnd_measure_range, self.pairs.active.shape[0], self.pairs.active, divergence, v,
-                                  self.pairs.bf_start, self.pairs.bf_pair, self.pairs.bf_fluid, g, state.mass,
+                                  self.pairs.bf_start, self.pairs.bf_fluid, g, state.mass,
                                   1.0 / params.rest_density, b.volume, self.rho_b, alpha_b, clamp, dt, err_b, k_b)
             self._bnd_err = _sum_max(bparts)
         else:
@@ -275,11 +275,11 @@ class DFSPH(ParticleSolver):
         return total / max(n, 1), worst
 
     def _bnd_gradient(self, divergence):
-        """The boundary constraints' gradients and diagonal: along the wall normal in the divergence
-        solve, radial in the density solve (module docstring)."""
-        if divergence:
-            return self.pairs.fb_gn, self.alpha_bv
-        return self.pairs.fb_g, self.alpha_b
+        """The boundary constraints' gradients, fluid-major (the pressure apply) and boundary-major (the
+        boundary passes): along the wall normal in the divergence solve, radial in the density solve
+        (module docstring)."""
+        pr = self.pairs
+        return (pr.fb_gn, pr.bf_gn) if divergence else (pr.fb_g, pr.bf_g)
 
     def _apply(self, state, neighbors, v, k, kappa, k_b, dt, accumulate, divergence):
         pr = self.pairs
@@ -355,9 +355,9 @@ class DFSPH(ParticleSolver):
         self.pairs.project(b)  # the boundary constraints' gradients along the wall normals (divergence solve)
         if self.pairs.count:
             den_min = 0.1 * self.lattice_gradient_sum(params)
-            for g, out in ((self.pairs.fb_g, self.alpha_b), (self.pairs.fb_gn, self.alpha_bv)):
+            for g, out in ((self.pairs.bf_g, self.alpha_b), (self.pairs.bf_gn, self.alpha_bv)):
                 parallel.run(_bnd_alpha_range, self.pairs.active.shape[0], self.pairs.active, self.pairs.bf_start,
-                             self.pairs.bf_pair, self.pairs.bf_fluid, g, state.mass, 1.0 / params.rest_density,
+                             self.pairs.bf_fluid, g, state.mass, 1.0 / params.rest_density,
                              b.volume, den_min, out)
         v = self.scratch("v", state.v)
         np.copyto(v, state.v)

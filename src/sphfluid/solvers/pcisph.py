@@ -101,20 +101,20 @@ def _predicted_density_range(v_pred, rho, inv_rho0, dt, pair_start, pidx, pf, fb
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
-def _predicted_bnd_density_range(active, v_pred, mass, inv_rho0, rho_b, bvol, bf_start, bf_pair, bf_fluid, fb_g, dt,
-                                 scale, k_b, start, stop):
+def _predicted_bnd_density_range(active, v_pred, mass, inv_rho0, rho_b, bvol, bf_start, bf_fluid, bg, dt, scale,
+                                 k_b, start, stop):
     """The boundary particles' predicted densities and pressure corrections, as for the fluid:
-    rho*_b / rho0 = rho_b / rho0 + dt sum_f V_f v*_f . grad W_fb (fb_g holds V_b grad W_fb)."""
+    rho*_b / rho0 = rho_b / rho0 + dt sum_f V_f v*_f . grad W_fb (bg holds V_b grad W_fb in
+    boundary-major order, BoundaryPairs.bf_g)."""
     dim = v_pred.shape[1]
     for a in range(start, stop):
         b = active[a]
         s = 0.0
         for q in range(bf_start[b], bf_start[b + 1]):
-            p = bf_pair[q]
             f = bf_fluid[q]
-            t = v_pred[f, 0] * fb_g[p, 0] + v_pred[f, 1] * fb_g[p, 1]
+            t = v_pred[f, 0] * bg[q, 0] + v_pred[f, 1] * bg[q, 1]
             if dim == 3:
-                t += v_pred[f, 2] * fb_g[p, 2]
+                t += v_pred[f, 2] * bg[q, 2]
             s += mass[f] * inv_rho0 * t
         e = rho_b[b] - 1.0 + dt * s / bvol[b]
         if e > 0.0:
@@ -171,7 +171,7 @@ class PCISPH(ParticleSolver):
             it += 1
             if pr.count:
                 parallel.run(_predicted_bnd_density_range, pr.active.shape[0], pr.active, vp, state.mass, inv_rho0,
-                             self.rho_b, b.volume, pr.bf_start, pr.bf_pair, pr.bf_fluid, pr.fb_g, dt, scale, k_b)
+                             self.rho_b, b.volume, pr.bf_start, pr.bf_fluid, pr.bf_g, dt, scale, k_b)
             # a_p = - sum_j V_j (k_i + k_j) grad W_ij - sum_b V_b (k_i + k_b) grad W_ib at x(t)
             a_p[:] = 0.0
             parallel.run(pressure_velocity_range, n, a_p, k, dummy, k_b, self.pair_start, self.pidx, self.pf,
