@@ -326,16 +326,20 @@ def test_dfsph_max_density_tolerance_bounds_the_largest_error():
         assert st.extra["predicted_density_error_max"] <= 0.002 + 1e-12
 
 
+@pytest.mark.parametrize("sigma", (0.0, 2.0))
 @pytest.mark.parametrize("dim", (2, 3))
-def test_viscosity_from_the_pair_cache_equals_the_position_pass(dim):
+def test_viscosity_from_the_pair_cache_equals_the_position_pass(dim, sigma):
     """The viscous weights the density pass caches (float32) give the accelerations of the pass that
     gathers positions and evaluates the kernel: agreement to float32's ~1e-7, here 1e-5 of the
-    largest viscous acceleration, with walls, push/pull and a disordered, moving fluid."""
+    largest viscous acceleration, with walls, push/pull and a disordered, moving fluid. With
+    surface tension (sigma > 0) the normals are summed from the cached gradients too, and the
+    cohesion and curvature forces must come out the same."""
     if dim == 2:
-        sc = scene(2, (0.6, 0.4), [box([0, 0], [0.2, 0.3])], "dfsph", particle_spacing=0.01, viscosity=5.0)
+        sc = scene(2, (0.6, 0.4), [box([0, 0], [0.2, 0.3])], "dfsph", particle_spacing=0.01, viscosity=5.0,
+                   surface_tension=sigma)
     else:
         sc = scene(3, (0.6, 0.4, 0.2), [box([0, 0, 0], [0.2, 0.3, 0.2])], "dfsph", particle_spacing=0.025,
-                   viscosity=5.0)
+                   viscosity=5.0, surface_tension=sigma)
     sim = sphfluid.Simulation(sc)
     while sim.time < 0.1:
         sim.step()
@@ -353,6 +357,12 @@ def test_viscosity_from_the_pair_cache_equals_the_position_pass(dim):
     scale = np.abs(want - g).max()
     assert scale > 0.1  # viscosity and push act
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-5 * scale)
+    if sigma > 0.0:  # the surface forces act, and differ from the run without them
+        params.set_from_text("surface_tension=0")
+        bare = np.zeros((state.n, dim))
+        solver._pv_for = None
+        solver.nonpressure_accelerations(state, sim.grid, params, state.rho, state.v, forcing, bare)
+        assert np.abs(want - bare).max() > 100 * 1e-5 * scale
 
 
 # --- interface, guard, registry --------------------------------------------------------------------------

@@ -204,15 +204,15 @@ def cohesion_moment(dim: int, h: float) -> float:
 
 @nb.njit(inline="always", fastmath=True, cache=True)
 def cohesion_w(r, h, c):
-    """C(r) of [AAT13]: repulsive (< 0) below h/2, attractive above; c = cohesion_norm."""
-    if r >= h or r <= 0.0:
-        return 0.0
-    e = h - r
+    """C(r) of [AAT13]: repulsive (< 0) below h/2, attractive above; c = cohesion_norm.
+
+    Branch-free (selects, as kernel_w): which half of the support a neighbour falls in is a coin
+    flip that a branch mispredicts."""
+    e = max(h - r, 0.0)  # 0 from r = h on: the outer piece vanishes there
     t = e * e * e * r * r * r
-    if 2.0 * r > h:
-        return c * t
     h3 = h * h * h
-    return c * (2.0 * t - h3 * h3 / 64.0)
+    inner = 2.0 * t - h3 * h3 / 64.0
+    return c * (t if 2.0 * r > h else inner) if r > 0.0 else 0.0
 
 
 @nb.njit(inline="always", fastmath=True, cache=True)

@@ -31,7 +31,7 @@ from .. import parallel
 from ..boundary.akinci2012 import VISC_EPS, boundary_sums
 from ..indexing import DIM_TAGS, U
 from .collide import SAFE_FASTMATH, collide_one, count_non_finite
-from .kernels_cubic import TINY, cohesion_w, kernel_f, kernel_f_inv, kernel_w
+from .kernels_cubic import TINY, cohesion_w, kernel_f_inv, kernel_w
 
 
 @nb.njit(inline="always", fastmath=True, cache=True)
@@ -270,9 +270,43 @@ def _boundary_density_range(active, bf_start, bf_pair, bf_fluid, fb_w, mass, inv
 
 # --- surface normals of [AAT13] --------------------------------------------------------------
 
-def normals_pass(x, mass, rho, nbr, nbr_count, period, kern, out):
+def normals_pass(x, mass, rho, nbr, nbr_count, period, kern, out, pair_cache=None, rest_density=0.0):
+    """n_i of [AAT13] into ``out``. With ``pair_cache`` = (pair_start, pidx, pf) of this step's
+    :func:`density_pass` (positions unchanged since) the sum reads the cached V_j grad W_ij:
+    n_i = h rho0 sum_j pf_ij / rho_j, the same formula with the gradient in float32 and no
+    kernel evaluated (measured, one thread, the bench's state at t = 0.4 s with surface
+    tension: 37-41 ms for the pass that gathers positions, 4.1 ms from the cache)."""
+    if pair_cache is not None:
+        pair_start, pidx, pf = pair_cache
+        parallel.run(_normals_cached_range, x.shape[0], rho, rest_density, kern.h, pair_start, pidx, pf, out,
+                     DIM_TAGS[x.shape[1]])
+        return
     parallel.run(_normals_range, x.shape[0], x, mass, rho, nbr, nbr_count, period, kern.h, kern.kind, kern.w_norm,
                  out)
+
+
+@nb.njit(nogil=True, fastmath=True, cache=True)
+def _normals_cached_range(rho, rho0, h, pair_start, pidx, pf, out, dim_tag, start, stop):
+    """n_i = h rho0 sum_j pf[p] / rho_j over the pair cache (pf[p] = V_j grad W_ij, V_j = m_j / rho0)."""
+    nd = dim_tag.ndim
+    ud = U(nd)
+    gf = pf.reshape(pf.size)
+    c = h * rho0
+    for i in range(start, stop):
+        n0 = 0.0
+        n1 = 0.0
+        n2 = 0.0
+        for p in range(U(pair_start[i]), U(pair_start[i + 1])):
+            w = 1.0 / rho[U(pidx[p])]
+            q = ud * p
+            n0 += w * gf[q]
+            n1 += w * gf[q + U(1)]
+            if nd == 3:
+                n2 += w * gf[q + U(2)]
+        out[i, 0] = c * n0
+        out[i, 1] = c * n1
+        if nd == 3:
+            out[i, 2] = c * n2
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
@@ -293,7 +327,10 @@ def _normals_range(x, mass, rho, nbr, nbr_count, period, h, kind, kw, out, start
             if dim == 3:
                 d2 = wrap(x[i, 2] - x[j, 2], period[2])
                 r2 += d2 * d2
-            f = mass[j] / rho[j] * kernel_f(math.sqrt(r2), h, kind, kw)
+            r = math.sqrt(r2)
+            rhoj = rho[j]
+            dd = 1.0 / (r * rhoj + TINY)  # 1 / r and 1 / rho_j from one division (kernels_cubic.py)
+            f = mass[j] * (dd * r) * kernel_f_inv(r, dd * rhoj, h, kind, kw)
             n0 += f * d0
             n1 += f * d1
             n2 += f * d2
@@ -310,29 +347,34 @@ def nonpressure_pass(x, v, mass, rho, nbr, nbr_count, period, kern, rest_density
     """a_i = g + viscosity + surface tension + adhesion + push/pull (module doc).
 
     ``pair_cache`` = (pair_start, pidx, pv) of this step's :func:`density_pass` (the positions
-    unchanged since): without surface tension the viscosity then reads the pairs' viscous
-    weights pv instead of gathering positions and evaluating the kernel (the same formula, the
-    weight in float32; measured, one thread, 3D dam break with 64k particles: 47 -> 10 ms).
+    unchanged since): the viscosity then reads the pairs' viscous weights pv instead of
+    gathering positions and evaluating the kernel (the same formula, the weight in float32;
+    measured, one thread, 3D dam break with 64k particles: 47 -> 10 ms); with surface tension
+    only the cohesion loop gathers positions.
     """
-    if pair_cache is None or gamma > 0.0:
+    if pair_cache is None:
         pair_cache = (np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.int32), np.zeros(1, dtype=np.float32))
     parallel.run(_nonpressure_range, x.shape[0], x, v, mass, rho, nbr, nbr_count, period, kern.h, kern.kind,
                  kern.w_norm, rest_density, viscosity, wall_viscosity, bvisc, normals, gamma, c_coh, badh, beta,
-                 gravity, push, *pair_cache, a)
+                 gravity, push, *pair_cache, a, DIM_TAGS[x.shape[1]])
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
 def _nonpressure_range(x, v, mass, rho, nbr, nbr_count, period, h, kind, kw, rho0, mu, mu_wall, bvisc, normals,
-                       gamma, c_coh, badh, beta, gravity, push, pair_start, pidx, pv, a, start, stop):
-    dim = x.shape[1]
-    ud = U(dim)  # the pair loops: unsigned indices into flat views (sphfluid/indexing.py)
+                       gamma, c_coh, badh, beta, gravity, push, pair_start, pidx, pv, a, dim_tag, start, stop):
+    dim = dim_tag.ndim  # a compile-time constant (sphfluid/indexing.py)
+    ud = U(dim)  # the pair loops: unsigned indices into flat views
     vf = v.reshape(v.size)
     xf = x.reshape(x.size)
     nbrf = nbr.reshape(nbr.size)
+    nf = normals.reshape(normals.size)  # (n, 3) whatever the dimension
+    p0 = period[0]
+    p1 = period[1]
+    p2 = period[2]
     width = U(nbr.shape[1])
     eps2 = VISC_EPS * h * h
     st = gamma > 0.0
-    cached = pv.shape[0] > 1 and not st
+    cached = pv.shape[0] > 1  # the viscosity from the pair cache; positions only for the cohesion
     pc0 = push[0]
     pc1 = push[1]
     pc2 = push[2]
@@ -369,35 +411,42 @@ def _nonpressure_range(x, v, mass, rho, nbr, nbr_count, period, h, kind, kw, rho
                 if dim == 3:
                     a2 += s * (vi2 - vf[u + U(2)])
         row = U(i) * width
-        for t in range(U(0) if cached else U(nbr_count[i])):
+        for t in range(U(nbr_count[i]) if st or not cached else U(0)):
             j = U(nbrf[row + t])
             u = ud * j
-            d0 = wrap(xi0 - xf[u], period[0])
-            d1 = wrap(xi1 - xf[u + U(1)], period[1])
+            d0 = wrap(xi0 - xf[u], p0)
+            d1 = wrap(xi1 - xf[u + U(1)], p1)
             r2 = d0 * d0 + d1 * d1
             d2 = 0.0
             if dim == 3:
-                d2 = wrap(xi2 - xf[u + U(2)], period[2])
+                d2 = wrap(xi2 - xf[u + U(2)], p2)
                 r2 += d2 * d2
             r = math.sqrt(r2)
-            if mu > 0.0:
+            # the pair's four reciprocals, 1 / r, 1 / (r^2 + eta^2), 1 / rho_j and 1 / (rho_i + rho_j),
+            # from one division: divisions are the bottleneck of these loops (kernels_cubic.py)
+            rhoj = rho[j]
+            r2e = r2 + eps2
+            sr = rhoi + rhoj
+            dd = 1.0 / (r * r2e * rhoj * sr + TINY)
+            if mu > 0.0 and not cached:
                 # [MFZ97] eq. (8): sum_j m_j (mu_i + mu_j) / (rho_i rho_j) (x_ij . grad W_ij) / (r^2 + eta^2) v_ij
-                f = kernel_f(r, h, kind, kw)
-                s = 2.0 * mu * mass[j] * inv_rhoi / rho[j] * f * r2 / (r2 + eps2)
+                f = kernel_f_inv(r, dd * r2e * rhoj * sr, h, kind, kw)
+                s = 2.0 * mu * mass[j] * inv_rhoi * f * r2 * (dd * r * sr)
                 a0 += s * (vi0 - vf[u])
                 a1 += s * (vi1 - vf[u + U(1)])
                 if dim == 3:
                     a2 += s * (vi2 - vf[u + U(2)])
             if st:
                 # [AAT13]: K_ij (cohesion + curvature), K_ij = 2 rho0 / (rho_i + rho_j)
-                kij = 2.0 * rho0 / (rhoi + rho[j])
+                kij = 2.0 * rho0 * (dd * r * r2e * rhoj)
                 c = 0.0
                 if r > 0.0:
-                    c = gamma * mass[j] * cohesion_w(r, h, c_coh) / r
-                a0 -= kij * (c * d0 + gamma * (ni0 - normals[j, 0]))
-                a1 -= kij * (c * d1 + gamma * (ni1 - normals[j, 1]))
+                    c = gamma * mass[j] * cohesion_w(r, h, c_coh) * (dd * r2e * rhoj * sr)
+                un = U(3) * j
+                a0 -= kij * (c * d0 + gamma * (ni0 - nf[un]))
+                a1 -= kij * (c * d1 + gamma * (ni1 - nf[un + U(1)]))
                 if dim == 3:
-                    a2 -= kij * (c * d2 + gamma * (ni2 - normals[j, 2]))
+                    a2 -= kij * (c * d2 + gamma * (ni2 - nf[un + U(2)]))
         if mu_wall > 0.0:
             # the same viscous term against boundary particles at rest: m_b / rho_b -> V_b
             s = 2.0 * mu_wall * inv_rhoi * bvisc[i]

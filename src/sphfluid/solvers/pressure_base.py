@@ -257,12 +257,13 @@ class ParticleSolver(Solver):
         gamma, c_coh, beta, _ = self.surface_tension_coefficients(params)
         normals = self.buf("normals", state.n, 3)
         mu = params.viscosity / self.laplacian_normalisation(params) if params.viscosity > 0 else 0.0
-        if gamma > 0.0:
-            normals_pass(state.x, state.mass, rho, neighbors.nbr, neighbors.nbr_count, self.period, kern, normals)
-        # the viscous pair weights of this step's density pass, if the positions are still those
+        # the pair cache of this step's density pass, if the positions are still those
         cached = getattr(self, "_pv_for", None)
-        pair_cache = (self.pair_start, self.pidx, self.pv) \
-            if cached is not None and cached[0] is state.x and cached[1] == state.step else None
+        fresh = cached is not None and cached[0] is state.x and cached[1] == state.step
+        pair_cache = (self.pair_start, self.pidx, self.pv) if fresh else None
+        if gamma > 0.0:
+            normals_pass(state.x, state.mass, rho, neighbors.nbr, neighbors.nbr_count, self.period, kern, normals,
+                         (self.pair_start, self.pidx, self.pf) if fresh else None, params.rest_density)
         nonpressure_pass(state.x, v, state.mass, rho, neighbors.nbr, neighbors.nbr_count, self.period, kern,
                          params.rest_density, mu, mu * params.boundary_viscosity,
                          self.bvisc, normals, gamma, c_coh, self.badh, beta, gravity3(params),
