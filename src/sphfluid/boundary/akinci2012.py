@@ -136,7 +136,7 @@ class BoundaryParticles:
         """(n_cells,) uint8: 1 where the 3^dim cells around a cell hold a boundary particle. A fluid
         particle whose cell is 0 here has no boundary neighbour, and :func:`boundary_sums` returns
         after one load instead of scanning 3^(dim-1) empty rows (most of a dam break's particles:
-        measured at t = 0.4 s of the bench scene, 52 000 of 64 000)."""
+        at t = 0.4 s of the bench scene 43 000 of 64 000 skip the scan)."""
         if getattr(self, "_near", None) is None:
             occupied = (np.diff(self.cell_start) > 0).reshape(tuple(int(d) for d in self.dims[::-1]))
             near = occupied.copy()

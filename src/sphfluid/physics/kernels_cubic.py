@@ -118,9 +118,12 @@ def kernel_f(r, h, kind, k):
 
 
 # On this machine's cores (AMD Zen 3) divisions and square roots share one unit that takes
-# several cycles per operation, so the hot pair loops ration them: kernel_f's outer piece
-# divides by q, and a caller that holds 1/r already uses kernel_f_inv instead.
+# several cycles per operation, so the density pass rations them: kernel_f's outer piece
+# divides by q, and a caller that holds 1/r already uses kernel_f_inv instead (measured in the
+# density pass: docs/solvers.md; in other loops it did not always pay, e.g. WCSPH's force pass).
 TINY = 1e-300  # added to a divisor that is 0 at r = 0 (coincident particles): 1 / TINY is finite
+
+
 @nb.njit(inline="always", fastmath=True, cache=True)
 def kernel_f_inv(r, inv_r, h, kind, k):
     """kernel_f(r, h, kind, k) given inv_r = 1 / r (any finite value at r = 0): no division of its own."""

@@ -82,8 +82,8 @@ def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
 def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, bx, bvol, bnormal, bdepth, borigin, binv,
-                   bdims, bstrides, bstart, bnear, c_adh, want, den_min, pair_start, pidx, pf, pv, rho, gb, bvisc, badh, bcount,
-                   ncount, alpha, dim_tag, max_cand, rec_idx, rec_w, rec_g, cap, k, start, stop):
+                   bdims, bstrides, bstart, bnear, c_adh, want, den_min, pair_start, pidx, pf, pv, rho, gb, bvisc, badh,
+                   bcount, ncount, alpha, dim_tag, max_cand, rec_idx, rec_w, rec_g, cap, k, start, stop):
     dim = dim_tag.ndim  # a compile-time constant (sphfluid/indexing.py)
     ud = U(dim)
     xf = x.reshape(x.size)  # flat views, unsigned indices (sphfluid/indexing.py)
@@ -423,7 +423,7 @@ def _nonpressure_range(x, v, mass, rho, nbr, nbr_count, period, h, kind, kw, rho
                 r2 += d2 * d2
             r = math.sqrt(r2)
             # the pair's four reciprocals, 1 / r, 1 / (r^2 + eta^2), 1 / rho_j and 1 / (rho_i + rho_j),
-            # from one division: divisions are the bottleneck of these loops (kernels_cubic.py)
+            # from one division instead of five (kernels_cubic.py)
             rhoj = rho[j]
             r2e = r2 + eps2
             sr = rhoi + rhoj
