@@ -667,7 +667,10 @@ def _project_range(fb_idx, fb_g, push_normal, fb_gn, start, stop):
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
 def _project_boundary_major_range(active, bf_start, bf_g, push_normal, bf_gn, start, stop):
-    """bf_gn from bf_g as :func:`_project_range` (the same arithmetic, so bf_gn[q] == fb_gn[bf_pair[q]])."""
+    """bf_gn from bf_g as :func:`_project_range` (the same arithmetic, so bf_gn[q] == fb_gn[bf_pair[q]]).
+
+    A twin on purpose: both kernels calling one inlined projection helper made the projection
+    step 1.2-1.7 -> 2.4-2.9 ms (the bench's state at t = 0.8 s, two threads, three alternated runs)."""
     dim = bf_g.shape[1]
     for a in range(start, stop):
         b = active[a]
