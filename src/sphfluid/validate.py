@@ -197,7 +197,7 @@ def case_dam_break(solver="dfsph", out=Path("."), resolution=40, **kw) -> CaseRe
     same release shift as the front (one experiment, one release time).
 
     Why the front check fails (measured at a/dx = 40): no shift in [0, 0.2] brings both
-    T = 0.41 (needs s <= 0.13; unshifted, the simulation is within 1.5 % of it) and T = 1.19
+    T = 0.41 (needs s <= 0.13; unshifted, the simulation is within 0.1 % of it) and T = 1.19
     (needs s >= 0.19) within 5 %: the experiment moves as an instantaneous release at first
     and then falls behind, which no pure time shift reproduces. The notes print the interval
     of admissible shifts for every point (:func:`shift_window`). The same holds for WCSPH
