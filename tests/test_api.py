@@ -13,7 +13,8 @@ DX = 0.02
 
 @pytest.fixture
 def sim():
-    return sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=DX)
+    # the thesis' solver: its fixed step makes time and the symplectic Euler update exact to check
+    return sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=DX, solver="muller2003")
 
 
 def test_from_scene_builds_the_block(sim):
@@ -21,7 +22,10 @@ def test_from_scene_builds_the_block(sim):
     assert sim.dim == 2 and sim.state.n == 20 * 40
     assert sim.time == 0.0 and sim.step_count == 0
     assert sim.params.particle_spacing == DX  # the keyword overrode the scene's own value
-    assert sphfluid.Simulation.from_scene().scene.name == "dam-break"  # the default scene
+    default = sphfluid.Simulation.from_scene()
+    assert default.scene.name == "dam-break"  # the default scene
+    assert default.solver_name == "dfsph" and default.params.solver == "dfsph"  # water's solver
+    assert default.params.viscosity == 1e-3  # water's, not the thesis' 10 Pa s
 
 
 def test_state_shapes_and_dtypes(sim):
@@ -111,7 +115,7 @@ def test_interaction_pushes_and_pulls(sign):
     center = np.array([0.2, 0.4])  # inside the column, a metre from any free surface it could feel
     runs = {}
     for forcing in (0, sign):
-        sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=DX)
+        sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=DX, solver="muller2003")
         sim.set_interaction(center, forcing)
         x0 = sim.state.by_id().x
         sim.run(steps=50)  # 10 ms

@@ -308,7 +308,9 @@ def one_error_line(err: str) -> str:
 
 
 def test_full_disk_at_a_checkpoint_is_one_line_exit_1_and_resumable(capsys, tmp_path, monkeypatch):
-    args = ["dam-break", "--steps", 400, "--set", "particle_spacing=0.03", "--frame-rate", "100"]
+    # muller2003's fixed step: a frame every 50 steps at 100 frames/s
+    args = ["dam-break", "--solver", "muller2003", "--steps", 400, "--set", "particle_spacing=0.03", "--frame-rate",
+            "100"]
     rc, _, err = run_cli(capsys, "run", *args, "--out", tmp_path / "reference", "--quiet")
     assert rc == 0, err
 
@@ -375,8 +377,8 @@ def test_resume_refuses_what_it_cannot_continue(capsys, tmp_path):
     assert rc == 2 and "no such run folder" in one_error_line(err)
 
     unstable = tmp_path / "unstable"
-    rc, _, err = run_cli(capsys, "run", "dam-break", "--set", "pressure_constant=1e7", "--set", "time_step=1e-3",
-                         "--steps", 50, "--out", unstable, "--quiet")
+    rc, _, err = run_cli(capsys, "run", "dam-break", "--solver", "muller2003", "--set", "pressure_constant=1e7",
+                         "--set", "time_step=1e-3", "--steps", 50, "--out", unstable, "--quiet")
     assert rc == 3, err
     rc, _, err = run_cli(capsys, "resume", unstable)
     assert rc == 2 and "stability guard" in one_error_line(err)

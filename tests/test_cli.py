@@ -123,8 +123,8 @@ def test_resolved_scene_reloads_with_the_same_parameters(capsys, tmp_path):
 
 def test_frames_follow_the_frame_rate_in_simulated_time(capsys, tmp_path):
     # dt = 2e-4 s, 250 frames/s: a frame every 20 steps, t = 0, 0.004, ..., 0.02
-    rc, _, err = run_cli(capsys, "run", "dam-break", "--time", "0.02", "--frame-rate", "250",
-                         "--set", "time_step=2e-4", "--out", tmp_path / "r")
+    rc, _, err = run_cli(capsys, "run", "dam-break", "--solver", "muller2003", "--time", "0.02", "--frame-rate",
+                         "250", "--set", "time_step=2e-4", "--out", tmp_path / "r")
     assert rc == 0, err
     written = frames(tmp_path / "r")
     times = [float(np.load(f)["time"]) for f in written]
@@ -270,7 +270,7 @@ def test_usage_errors_exit_2(capsys):
 
 def test_unstable_run_exits_3_with_the_last_good_state(capsys, tmp_path):
     out = tmp_path / "r"
-    rc, stdout, err = run_cli(capsys, "run", "dam-break", "--set", "pressure_constant=1e7",
+    rc, stdout, err = run_cli(capsys, "run", "dam-break", "--solver", "muller2003", "--set", "pressure_constant=1e7",
                               "--set", "time_step=1e-3", "--steps", 50, "--out", out)
     assert rc == 3
     assert "Traceback" not in err
@@ -295,8 +295,8 @@ def test_unstable_run_exits_3_with_the_last_good_state(capsys, tmp_path):
 
 
 def test_unstable_run_in_a_real_process(tmp_path):
-    proc = run_process("run", "dam-break", "--set", "pressure_constant=1e7", "--set", "time_step=1e-3",
-                       "--steps", 50, "--out", tmp_path / "r")
+    proc = run_process("run", "dam-break", "--solver", "muller2003", "--set", "pressure_constant=1e7",
+                       "--set", "time_step=1e-3", "--steps", 50, "--out", tmp_path / "r")
     assert proc.returncode == 3, proc.stderr
     assert "Traceback" not in proc.stderr
     assert "pressure_constant" in proc.stderr and "time_step" in proc.stderr

@@ -38,8 +38,8 @@ def number_after(text: str, key: str) -> float:
 @pytest.fixture
 def stiff_sim():
     # dt = 1e-3 against the sound-speed CFL limit 0.4 h / sqrt(k) = 0.4 * 0.04 / 3162 = 5e-6 s: 200x
-    return sphfluid.Simulation.from_scene("dam-break", dim=2, pressure_constant=1e7, time_step=1e-3,
-                                          particle_spacing=0.02)
+    return sphfluid.Simulation.from_scene("dam-break", dim=2, solver="muller2003", pressure_constant=1e7,
+                                          time_step=1e-3, particle_spacing=0.02)
 
 
 def test_stiff_fluid_raises_with_advice_naming_k_and_dt(stiff_sim):
@@ -57,7 +57,7 @@ def test_stiff_fluid_raises_with_advice_naming_k_and_dt(stiff_sim):
 
 def test_the_advised_time_step_is_stable():
     """Following the advice (dt for k = 1e7) must give a run the guard accepts."""
-    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, pressure_constant=1e7, time_step=1e-3,
+    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, solver="muller2003", pressure_constant=1e7, time_step=1e-3,
                                          particle_spacing=0.02)
     exc, _ = run_until_unstable(sim, max_steps=10)
     sim.params.time_step = number_after(str(exc), "time_step")
@@ -96,7 +96,7 @@ def test_every_field_is_the_last_good_one(stiff_sim):
 def test_excessive_viscosity_is_named():
     # viscous limit 0.125 h^2 rho0 / mu = 0.125 * 0.04^2 * 1000 / 1e4 = 2e-5 s; dt = 2e-4 is 10x over,
     # while the sound-speed limit (5e-4 s) and the force limit (0.016 s) both hold
-    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, viscosity=1e4, particle_spacing=0.02)
+    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, solver="muller2003", viscosity=1e4, particle_spacing=0.02)
     exc, _ = run_until_unstable(sim)
     msg = str(exc)
     assert "viscosity" in msg
@@ -106,7 +106,7 @@ def test_excessive_viscosity_is_named():
 
 @pytest.mark.parametrize("factor", (10.0, 0.1))
 def test_rest_density_changed_after_building(factor):
-    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=0.02)
+    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, solver="muller2003", particle_spacing=0.02)
     sim.params.rest_density = 1000.0 * factor  # the masses were made for 1000 kg/m^3
     try:
         sim.run(steps=MAX_STEPS)
@@ -121,7 +121,7 @@ def test_rest_density_changed_after_building(factor):
 
 def test_guard_accepts_a_benign_run():
     """No false alarm: the default physics at a coarse resolution runs without tripping."""
-    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=0.04)
+    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, solver="muller2003", particle_spacing=0.04)
     sim.run(steps=200)
     assert sim.state.step == 200
 
@@ -143,9 +143,36 @@ def test_non_finite_input_is_caught(field, bad, solver):
         sim.run(steps=5)
 
 
+@pytest.mark.parametrize("solver", ("pcisph", "dfsph"))
+def test_a_pool_compressed_by_a_long_step_stops_with_the_step_to_use(solver):
+    """A pool at rest, 30 layers, time_step 10 ms: gravity compresses it by 5 % of dx a step, more than
+    the pressure solve undoes, and the bottom particles are squeezed until the run explodes with a CFL
+    step shrinking towards zero. The guard stops it at DENSITY_COLLAPSE (30 %) with the last good
+    state (measured: DFSPH trips at step 25, t = 0.12 s) and names time_step; the advised step holds."""
+    from sphfluid.scenes import from_dict  # noqa: PLC0415
+
+    def pool(time_step):
+        return sphfluid.Simulation(from_dict({
+            "dimension": 2, "solver": solver, "domain": {"lower": [0, 0], "upper": [0.5, 0.6]},
+            "fluid": [{"shape": "box", "lower": [0, 0], "upper": [0.5, 0.3]}],
+            "parameters": {"particle_spacing": 0.01, "time_step": time_step}}))
+
+    sim = pool(0.01)
+    exc, before = run_until_unstable(sim)
+    assert "compressed" in str(exc) and "The last good state is kept" in str(exc)
+    advised = number_after(str(exc), "use time_step")
+    assert advised <= 0.005
+    now = sim.state.by_id()
+    np.testing.assert_array_equal(now.x, before.x)
+    assert (now.rho / 1000.0 - 1.0).max() <= 0.3  # compression; the free surface is below rho0
+    sim = pool(advised)
+    sim.run(until=1.0)  # no guard stop
+    assert (sim.state.rho / 1000.0 - 1.0).max() < 0.05
+
+
 def test_suggested_time_step_satisfies_every_limit():
-    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=0.02, pressure_constant=1e6,
-                                         viscosity=100.0)
+    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, solver="muller2003", particle_spacing=0.02,
+                                         pressure_constant=1e6, viscosity=100.0)
     dt = sim.suggested_time_step()
     h, rho0 = 0.04, 1000.0
     assert dt <= 0.4 * h / np.sqrt(1e6) * (1 + 1e-12)  # sound-speed CFL

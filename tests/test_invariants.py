@@ -21,7 +21,8 @@ from sphfluid.scenes import from_dict
 
 def scene_table(dim=2, domain=((0.0, 0.0), (1.0, 1.0)), fluids=(), obstacles=(), **parameters) -> dict:
     """A scene as the TOML table a file would hold; keyword args become [parameters]."""
-    table = {"dimension": dim, "domain": {"lower": [float(c) for c in domain[0]], "upper": [float(c) for c in domain[1]]},
+    table = {"dimension": dim, "solver": "muller2003",
+             "domain": {"lower": [float(c) for c in domain[0]], "upper": [float(c) for c in domain[1]]},
              "fluid": [dict(f) for f in fluids], "parameters": dict(parameters)}
     if obstacles:
         table["obstacle"] = [dict(o) for o in obstacles]
@@ -172,7 +173,7 @@ THESIS_SUCTION = pytest.mark.xfail(
 
 def _dam_break(negative_pressure_factor):
     """A coarse 2 s dam break, checked at every step (positions, energy)."""
-    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=0.02,
+    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, solver="muller2003", particle_spacing=0.02,
                                          negative_pressure_factor=negative_pressure_factor)
     g = -sim.params.gravity[1]
     state0 = sim.state.by_id()
@@ -191,7 +192,7 @@ def _dam_break(negative_pressure_factor):
 
 @pytest.fixture(scope="module")
 def dam_break_2s():
-    return _dam_break(sphfluid.Params(2).negative_pressure_factor)  # the defaults
+    return _dam_break(sphfluid.Params(2, solver="muller2003").negative_pressure_factor)  # the defaults
 
 
 @pytest.fixture(scope="module")
@@ -258,7 +259,7 @@ def _check_every_step(sim, until):
 def test_obstacles_scene_keeps_particles_out_of_solids(dim, dx, until):
     if "obstacles" not in sphfluid.scenes.names():
         pytest.skip("no built-in 'obstacles' scene")
-    sim = sphfluid.Simulation.from_scene("obstacles", dim=dim, particle_spacing=dx)
+    sim = sphfluid.Simulation.from_scene("obstacles", dim=dim, solver="muller2003", particle_spacing=dx)
     assert sim.geometry.n_polytopes + sim.geometry.spheres.shape[0] > 0
     assert _check_every_step(sim, until) == []  # (step, n outside, n inside an obstacle)
     # the flow really passed the first obstacle (it ends at x = 0.85 in 2D, 0.87 in 3D),

@@ -36,7 +36,7 @@ def test_run_log_has_the_run_and_stderr_follows_the_log_level(capsys, tmp_path):
                            "--out", tmp_path / "a", "--quiet")
     assert rc == 0 and err == ""  # default level warning: a clean run says nothing on stderr
     log = (tmp_path / "a" / logs.RUN_LOG_FILE).read_text()
-    assert len(lines_with(log, "INFO    sphfluid.run: run dam-break (2D, muller2003)")) == 1
+    assert len(lines_with(log, "INFO    sphfluid.run: run dam-break (2D, dfsph)")) == 1
     assert [ln.split("checkpoint at step ")[1].split(",")[0] for ln in lines_with(log, "checkpoint at step")] == \
         ["0", "20", "40"]
     assert len(lines_with(log, "INFO    sphfluid.run: completed: 40 steps")) == 1
@@ -57,7 +57,8 @@ def test_log_level_is_validated(capsys):
 
 @pytest.fixture
 def unstable_args():
-    return ["dam-break", "--set", "pressure_constant=1e7", "--set", "time_step=1e-3", "--steps", 50]
+    return ["dam-break", "--solver", "muller2003", "--set", "pressure_constant=1e7", "--set", "time_step=1e-3",
+            "--steps", 50]
 
 
 def test_guard_warning_in_stderr_and_run_log(capsys, tmp_path, unstable_args):

@@ -33,8 +33,9 @@ def _needs(fmt: str) -> None:
         pytest.skip(f"{fmt} needs {', '.join(F.requirements(fmt))}")
 
 
-def make_sim(dim: int) -> sphfluid.Simulation:
-    sim = sphfluid.Simulation.from_scene("dam-break", dim=dim, particle_spacing=0.05 if dim == 2 else 0.06)
+def make_sim(dim: int, solver: str | None = None) -> sphfluid.Simulation:
+    sim = sphfluid.Simulation.from_scene("dam-break", dim=dim, particle_spacing=0.05 if dim == 2 else 0.06,
+                                         solver=solver)
     # a parameter changed after the build must reach the exported scene
     sim.params.set("viscosity", 7.5)
     return sim
@@ -300,7 +301,7 @@ def test_video_plays_in_real_time(tmp_path):
 
     from sphfluid.io.video import GifWriter, Mp4Writer
 
-    sim = make_sim(2)
+    sim = make_sim(2, "muller2003")  # its fixed step puts the frames exactly 1/25 s apart
     w = Mp4Writer(tmp_path, sim)
     assert w.fps == sim.scene.frame_rate  # nothing written yet: the scene's rate
     w.times = [0.0, 0.04, 0.08, 0.12]

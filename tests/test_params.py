@@ -25,10 +25,11 @@ def test_names_are_unique_and_documented():
 
 @pytest.mark.parametrize("decl", ALL, ids=[p.name for p in ALL])
 @pytest.mark.parametrize("dim", (2, 3))
-def test_defaults_match_their_declarations(decl, dim):
-    params = Params(dim)
+@pytest.mark.parametrize("solver", sphfluid.solvers.names())
+def test_defaults_match_their_declarations(decl, dim, solver):
+    params = Params(dim, solver=solver)
     value = getattr(params, decl.name)
-    assert value == decl.default_for(dim)
+    assert value == decl.default_for(dim, solver)
     assert decl.validate(value, dim) == value  # every default is in its own range and type
     if decl.kind == "vector":
         assert len(value) == dim
@@ -174,3 +175,30 @@ def test_declare_refuses_a_conflicting_redeclaration():
     P.declare(p)  # the same declaration again is harmless
     with pytest.raises(ValueError):
         P.declare(P.Param(p.name, p.unit, 1.0, p.low, p.high, "another meaning"))
+
+
+def test_each_solver_gets_its_own_defaults_and_keeps_what_was_set():
+    """muller2003 needs a short fixed step and a large viscosity; the pressure solvers bound
+    their adaptive step by time_step and model water (mu = 1e-3 Pa s). Params() is dfsph's."""
+    assert Params(2).solver == sphfluid.solvers.DEFAULT == "dfsph"
+    thesis, water = Params(2, solver="muller2003"), Params(2, solver="dfsph")
+    assert (thesis.time_step, thesis.viscosity) == (2e-4, 10.0)
+    assert (water.time_step, water.viscosity) == (1e-3, 1e-3)
+    params = Params(2, {"viscosity": 3.0}, solver="muller2003")
+    params.set_from_text("gravity=0,-5")
+    params.use_solver("pcisph")
+    # what was set stays; every default follows the new solver
+    assert (params.viscosity, params.gravity, params.time_step) == (3.0, (0.0, -5.0), 1e-3)
+    assert params.explicit() == {"viscosity": 3.0, "gravity": (0.0, -5.0)}
+    copy = params.copy()
+    copy.use_solver("muller2003")
+    assert (copy.viscosity, copy.time_step) == (3.0, 2e-4) and params.time_step == 1e-3
+
+
+def test_a_simulation_re_defaults_its_parameters_when_the_solver_changes():
+    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=0.05, solver="muller2003",
+                                         gravity=(0.0, -3.0))
+    assert sim.params.time_step == 2e-4
+    sim.reset(solver="dfsph")
+    assert (sim.params.solver, sim.params.time_step, sim.params.viscosity) == ("dfsph", 1e-3, 1e-3)
+    assert sim.params.gravity == (0.0, -3.0)  # set by the caller: kept

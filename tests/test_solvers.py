@@ -227,9 +227,11 @@ def test_dam_break_past_obstacles_no_leak_and_mass_kept(dim, solver):
     assert not g.outside_domain(s.x).any()
     assert not g.inside_obstacle(s.x, tol=1e-12).any()
     # the boundary particles keep the fluid out on their own: the last-resort clamp (almost) never acts.
-    # dfsph: never; the explicit and the predictive solver let a few of the fastest particles (1 in 5000
-    # particle-steps at this coarse 3D spacing) reach a surface where the water hits it head-on
-    limit = 1e-5 if solver == "dfsph" else 5e-4
+    # dfsph: never; the explicit and the predictive solver let a few of the fastest particles reach a
+    # surface where the water hits it head-on: at this coarse 3D spacing 1 in 5000 particle-steps with
+    # mu = 10 Pa s, and with water's 1e-3 Pa s (the default since 2026-12-18) pcisph 1 in 1200
+    # (203 clamps in 404 steps of 600 particles)
+    limit = 1e-5 if solver == "dfsph" else 1e-3
     assert clamped <= limit * steps * s.n, f"clamp acted {clamped} times in {steps} steps of {s.n} particles"
     # and the water really moved (the obstacles were hit)
     assert s.x[:, 0].max() > 0.45

@@ -35,6 +35,7 @@ def sweep_file(tmp_path: Path, body: str, name: str = "s.toml") -> Path:
 BASE = """
 name = "t"
 scene = "dam-break"
+solver = "muller2003"
 dim = 2
 steps = {steps}
 surge_time = 0.1
@@ -64,6 +65,7 @@ def cluster():
 def test_grid_is_a_cartesian_product_plus_explicit_cases(tmp_path):
     p = sweep_file(tmp_path, """
         scene = "dam-break"
+        solver = "muller2003"
         steps = 10
         live = ["rest_density"]
         [parameters]
@@ -113,7 +115,7 @@ def test_bad_sweep_files_name_the_key(tmp_path, body, key):
 # --- one case, no Dask ---------------------------------------------------------------------
 
 def test_run_case_metrics():
-    sw = S.from_dict({"scene": "dam-break", "steps": 600, "surge_time": 0.06,
+    sw = S.from_dict({"scene": "dam-break", "solver": "muller2003", "steps": 600, "surge_time": 0.06,
                       "parameters": {"particle_spacing": 0.05}, "grid": {"pressure_constant": [1000.0]}})
     r = S.run_case(sw.specs()[0])
     assert r["stable"] is True and r["steps"] == 600 and r["time"] == pytest.approx(0.12)
@@ -126,7 +128,8 @@ def test_run_case_metrics():
 
 
 def test_run_case_unstable_is_a_result_not_an_error():
-    sw = S.from_dict({"scene": "dam-break", "steps": 400, "parameters": {"particle_spacing": 0.05, "time_step": 0.005},
+    sw = S.from_dict({"scene": "dam-break", "solver": "muller2003", "steps": 400,
+                      "parameters": {"particle_spacing": 0.05, "time_step": 0.005},
                       "grid": {"pressure_constant": [1e6]}})
     r = S.run_case(sw.specs()[0])
     assert r["stable"] is False and "unstable" in r["message"]

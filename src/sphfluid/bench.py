@@ -12,10 +12,11 @@ the asked count within 5 %.
    least 1 s of wall time (0.2 s with --quick).
 2. Linear cost: step time at the largest size / at the smallest, per dimension; an O(n)
    step gives the size ratio, the target allows 20 % more (12 for 100k vs 10k).
-3. Compile time: ``import sphfluid; Simulation.from_scene('dam-break', dim=2); sim.step()``
-   in a fresh interpreter, timed with perf_counter inside it (interpreter start-up
-   excluded), once with an empty Numba cache (``NUMBA_CACHE_DIR`` = a new temporary
-   folder) and again with that cache warm.
+3. Compile time: ``import sphfluid;
+   Simulation.from_scene('dam-break', dim=2, solver='muller2003'); sim.step()`` in a fresh
+   interpreter, timed with perf_counter inside it (interpreter start-up excluded), once
+   with an empty Numba cache (``NUMBA_CACHE_DIR`` = a new temporary folder) and again
+   with that cache warm.
 4. Neighbour search scaling (2D): one ``update(x)`` of the thesis' all-pairs search
    (:class:`~sphfluid.neighbors.BruteForceNeighbors`, serial) against the uniform grid
    (:class:`~sphfluid.neighbors.NeighborGrid`, parallel), fastest of several repeats.
@@ -73,7 +74,7 @@ Report = Callable[[str], None]
 # --- resolution ------------------------------------------------------------------------
 
 def _base_params(scene, spacing: float | None = None) -> Params:
-    params = Params(scene.dim, scene.parameters)
+    params = Params(scene.dim, scene.parameters, SOLVER)
     params.set("smoothing_ratio", SMOOTHING_RATIO)
     if spacing is not None:
         params.set("particle_spacing", spacing)
@@ -182,7 +183,7 @@ _START_PROBE = """
 import json, time
 t0 = time.perf_counter()
 import sphfluid
-sim = sphfluid.Simulation.from_scene("dam-break", dim=2)
+sim = sphfluid.Simulation.from_scene("dam-break", dim=2, solver="muller2003")
 sim.step()
 print(json.dumps({"seconds": time.perf_counter() - t0}))
 """
@@ -325,8 +326,8 @@ def run_all(quick: bool = False, dims=(2, 3), sizes=None, report: Report = print
 
     # 3. compile time
     report("")
-    report("Start-up: import sphfluid + Simulation.from_scene('dam-break', dim=2) + first step, in a fresh "
-           "interpreter (timed inside it; interpreter start excluded)")
+    report("Start-up: import sphfluid + Simulation.from_scene('dam-break', dim=2, solver='muller2003') + first step, "
+           "in a fresh interpreter (timed inside it; interpreter start excluded)")
     start = measure_start(cold=not quick, warm_repeats=1 if quick else 3)
     results["compile"] = start
     if "cold_seconds" in start:

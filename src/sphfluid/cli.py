@@ -341,7 +341,7 @@ def _build_simulation(args):
     if solver not in _solvers.names():
         raise CliError("--solver", solver, f"unknown solver; choose one of {', '.join(_solvers.names())}")
     try:
-        params = _params.Params(scene.dim, scene.parameters)
+        params = _params.Params(scene.dim, scene.parameters, solver)
     except ParameterError as exc:  # the scene validated them already; defensive
         raise CliError(scene.source, f"parameters.{exc.key}", exc.reason) from None
     for assignment in args.assignments:

@@ -6,6 +6,12 @@ viewer's sliders are all generated from these declarations, so they cannot disag
 The core ones are below; each solver module declares its own with :func:`declare`
 (``solvers/`` imports them all), and :func:`all_parameters` lists the union.
 
+A default may depend on the solver: the thesis' muller2003 needs a small fixed step and a
+large viscosity to stay stable, while the pressure solvers take the step their CFL limit
+allows and water's own viscosity. A solver module states its own defaults with
+:func:`declare_defaults`; :class:`Params` is built for one solver and, when the solver
+changes, re-defaults every value nobody set (:meth:`Params.use_solver`).
+
 Units are SI. Viscosity is the *dynamic* viscosity mu (Pa s), as in Mueller et al.
 2003, eq. (14); the kinematic viscosity is nu = mu / rest_density.
 """
@@ -53,12 +59,19 @@ class Param:
     def applies_to(self, solver: str) -> bool:
         return ALL_SOLVERS in self.solvers or solver in self.solvers
 
-    def default_for(self, dim: int) -> Any:
+    def default_for(self, dim: int, solver: str | None = None) -> Any:
+        """The default in ``dim`` dimensions for ``solver`` (None: the declared default)."""
+        value = _SOLVER_DEFAULTS.get(solver, {}).get(self.name, self.default) if solver else self.default
         if self.kind == "vector":
-            d = tuple(float(c) for c in self.default)
+            d = tuple(float(c) for c in value)
             # Declared in 3D (y up); 2D drops z.
             return d[:dim]
-        return self.default
+        return value
+
+    def solver_defaults(self) -> list[tuple[str, Any]]:
+        """(solver, default) for every solver whose default differs from the declared one."""
+        return [(s, d[self.name]) for s, d in _SOLVER_DEFAULTS.items()
+                if self.name in d and d[self.name] != self.default]
 
     def validate(self, value: Any, dim: int) -> Any:
         """Return the value converted to its canonical type, or raise ParameterError."""
@@ -130,7 +143,8 @@ _P = Param
 #: Order is the order of the docs table and the viewer panel.
 CORE_PARAMETERS: tuple[Param, ...] = (
     # --- time and resolution ---
-    _P("time_step", "s", 2e-4, 1e-7, 1e-2, "Time step dt of the symplectic Euler integrator (fixed for muller2003).",
+    _P("time_step", "s", 2e-4, 1e-7, 1e-2,
+       "Time step dt: fixed for muller2003; the upper bound of the adaptive (CFL) step for the others.",
        symbol="dt", log=True, group="time"),
     _P("particle_spacing", "m", 0.01, 1e-4, 1.0, "Initial distance between neighbouring particles; sets the particle count.",
        symbol="dx", rebuild=True, log=True, group="resolution"),
@@ -174,6 +188,8 @@ CORE_PARAMETERS: tuple[Param, ...] = (
 )
 
 _BY_NAME: dict[str, Param] = {p.name: p for p in CORE_PARAMETERS}
+#: solver -> {parameter: default}, where a solver's default differs from the declared one
+_SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {}
 
 
 def declare(*decls: Param) -> None:
@@ -183,6 +199,23 @@ def declare(*decls: Param) -> None:
         if old is not None and old != p:
             raise ValueError(f"parameter {p.name!r} is declared twice, differently")
         _BY_NAME[p.name] = p
+
+
+def declare_defaults(solvers: Iterable[str], **defaults: Any) -> None:
+    """Give the named solvers their own defaults for declared parameters (at import of a solver module)."""
+    for name, value in defaults.items():
+        decl = _BY_NAME.get(name)
+        if decl is None:
+            raise ValueError(f"declare_defaults: parameter {name!r} is not declared")
+        value = decl.validate(value, len(decl.default) if decl.kind == "vector" else 3)
+        for solver in solvers:
+            _SOLVER_DEFAULTS.setdefault(solver, {})[name] = value
+
+
+def default_solver() -> str:
+    """The solver a scene or a :class:`Params` gets when none is named."""
+    from . import solvers  # noqa: PLC0415  (import cycle: solvers import params)
+    return solvers.DEFAULT
 
 
 def _loaded() -> dict[str, Param]:
@@ -222,9 +255,12 @@ class Params:
     Values may change between steps (the viewer's sliders do exactly that).
     """
 
-    def __init__(self, dim: int, values: dict[str, Any] | None = None):
+    def __init__(self, dim: int, values: dict[str, Any] | None = None, solver: str | None = None):
+        solver = solver or default_solver()
         object.__setattr__(self, "dim", dim)
-        object.__setattr__(self, "_values", {p.name: p.default_for(dim) for p in all_parameters()})
+        object.__setattr__(self, "solver", solver)
+        object.__setattr__(self, "_values", {p.name: p.default_for(dim, solver) for p in all_parameters()})
+        object.__setattr__(self, "_explicit", set())
         object.__setattr__(self, "version", 0)
         for k, v in (values or {}).items():
             self.set(k, v)
@@ -232,6 +268,28 @@ class Params:
     def set(self, name: str, value: Any) -> None:
         decl = declaration(name)
         self._values[name] = decl.validate(value, self.dim)
+        self._explicit.add(name)
+        object.__setattr__(self, "version", self.version + 1)
+
+    def explicit(self) -> dict[str, Any]:
+        """The values somebody set (scene, ``--set``, API, a slider), as opposed to defaults."""
+        return {k: self._values[k] for k in self._explicit}
+
+    def use_solver(self, solver: str) -> None:
+        """Switch to ``solver``'s defaults for every value nobody set; set values stay."""
+        object.__setattr__(self, "solver", solver)
+        for p in all_parameters():
+            if p.name not in self._explicit:
+                self._values[p.name] = p.default_for(self.dim, solver)
+        object.__setattr__(self, "version", self.version + 1)
+
+    def assign(self, other: "Params") -> None:
+        """Take every value, and which of them were set, from ``other`` (same dimension)."""
+        if other.dim != self.dim:
+            raise ValueError(f"cannot assign {other.dim}D parameters to {self.dim}D ones")
+        object.__setattr__(self, "solver", other.solver)
+        object.__setattr__(self, "_values", dict(other._values))
+        object.__setattr__(self, "_explicit", set(other._explicit))
         object.__setattr__(self, "version", self.version + 1)
 
     def update(self, values: dict[str, Any]) -> None:
@@ -245,6 +303,7 @@ class Params:
         key, text = assignment.split("=", 1)
         key = key.strip()
         self._values[key] = declaration(key).parse(text, self.dim)
+        self._explicit.add(key)
         object.__setattr__(self, "version", self.version + 1)
 
     def __getattr__(self, name: str) -> Any:
@@ -267,7 +326,10 @@ class Params:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self._values.items()}
 
     def copy(self) -> "Params":
-        return Params(self.dim, dict(self._values))
+        new = Params(self.dim, solver=self.solver)
+        new.assign(self)
+        object.__setattr__(new, "version", 0)
+        return new
 
     @property
     def support_radius(self) -> float:
@@ -279,10 +341,23 @@ def table_rows(solver: str | None = None) -> Iterable[tuple[str, str, str, str, 
     for p in all_parameters():
         if solver is not None and not p.applies_to(solver):
             continue
-        default = ", ".join(f"{c:g}" for c in p.default) if p.kind == "vector" else (
-            str(p.default).lower() if p.kind == "bool" else f"{p.default:g}")
+        if solver is not None:
+            default = _show(p, p.default_for(3, solver))
+        else:
+            default = _show(p, p.default)
+            others: dict[str, list[str]] = {}
+            for s, value in p.solver_defaults():
+                others.setdefault(_show(p, value), []).append(s)
+            if others:
+                default += "".join(f" ({v} for {', '.join(ss)})" for v, ss in others.items())
         rng = f"[{p.low:g}, {p.high:g}]"
         yield p.name, p.symbol, p.unit, default, rng, p.doc
+
+
+def _show(p: Param, value: Any) -> str:
+    if p.kind == "vector":
+        return ", ".join(f"{c:g}" for c in value)
+    return str(value).lower() if p.kind == "bool" else f"{value:g}"
 
 
 def markdown_table(solver: str | None = None) -> str:

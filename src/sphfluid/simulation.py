@@ -33,8 +33,10 @@ class Simulation:
     def __init__(self, scene: _scenes.Scene, params: Params | None = None, solver: str | None = None):
         self.scene = scene
         self.dim = scene.dim
-        self.params = params if params is not None else Params(scene.dim, scene.parameters)
         self.solver_name = solver or scene.solver
+        self.params = params if params is not None else Params(scene.dim, scene.parameters, self.solver_name)
+        if self.params.solver != self.solver_name:
+            self.params.use_solver(self.solver_name)  # that solver's defaults for whatever nobody set
         self.forcing = Forcing(center=(0.0,) * 3, sign=0)
         self.last_stats: StepStats | None = None
         self.wall_time = 0.0
@@ -46,7 +48,7 @@ class Simulation:
                    solver: str | None = None, **parameters: Any) -> "Simulation":
         """Build from a built-in scene name, a scene file, or a Scene; keyword args override parameters."""
         sc = scene if isinstance(scene, _scenes.Scene) else _scenes.load(scene, dim)
-        params = Params(sc.dim, sc.parameters)
+        params = Params(sc.dim, sc.parameters, solver or sc.solver)
         params.update(parameters)
         return cls(sc, params, solver)
 
@@ -74,16 +76,18 @@ class Simulation:
 
         Passing ``scene`` (of the same or another dimension) or ``solver`` switches them.
         """
-        if scene is not None:
-            keep = self.params.as_dict() if scene.dim == self.dim else {}
-            self.scene, self.dim = scene, scene.dim
-            self.params = Params(scene.dim, scene.parameters)
-            for k in ("time_step", "viscosity", "surface_tension", "restitution"):
-                if k in keep and k not in scene.parameters:
-                    self.params.set(k, keep[k])
         if solver is not None:
             _solvers.get(solver)
             self.solver_name = solver
+        if scene is not None:
+            keep = self.params.explicit() if scene.dim == self.dim else {}
+            self.scene, self.dim = scene, scene.dim
+            self.params = Params(scene.dim, scene.parameters, self.solver_name)
+            for k in ("time_step", "viscosity", "surface_tension", "restitution"):
+                if k in keep and k not in scene.parameters:
+                    self.params.set(k, keep[k])
+        elif self.params.solver != self.solver_name:
+            self.params.use_solver(self.solver_name)
         self._build()
 
     # --- stepping ---------------------------------------------------------------------
@@ -114,7 +118,8 @@ class Simulation:
             stats = self.solver.step(self.state, self.grid, self.params, dt, self.forcing)
         except InstabilityDetected as exc:
             self.wall_time += _time.perf_counter() - t0
-            advice = diagnose(self.params, self.solver.sound_speed(self.params), self.dim, self.built_rest_density)
+            advice = exc.advice or diagnose(self.params, self.solver.sound_speed(self.params), self.dim,
+                                            self.built_rest_density)
             msg = (f"unstable at t = {self.state.time:.4g} s (step {self.state.step}): {exc.reason}. "
                    f"Likely cause: {advice}. The last good state is kept.")
             raise UnstableSimulation(msg, self.state.time, self.state.step) from None

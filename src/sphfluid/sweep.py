@@ -256,7 +256,7 @@ def from_dict(table: dict, source: str = "<sweep>", base_dir: Path | None = None
     if not cases:
         _fail(src, "grid", "no cases: give a [grid] of values and/or [[case]] tables")
     # every case sets every swept parameter (a case that leaves one out uses the fixed/scene value)
-    base_params = P.Params(dim, {**scene.parameters, **fixed})
+    base_params = P.Params(dim, {**scene.parameters, **fixed}, solver)
     for c in cases:
         for k in swept:
             c.setdefault(k, base_params[k] if not isinstance(base_params[k], tuple) else list(base_params[k]))
@@ -309,7 +309,7 @@ def run_case(spec: dict[str, Any]) -> dict[str, Any]:
 
     t0 = time.perf_counter()
     scene = loads(spec["scene"], source=f"<{spec['id']}>")
-    params = Params(scene.dim, scene.parameters)
+    params = Params(scene.dim, scene.parameters, spec["solver"])
     params.update(spec["build"])
     sim = Simulation(scene, params, spec["solver"])
     sim.params.update(spec["live"])
@@ -614,7 +614,7 @@ def _base_value(sweep: Sweep, name: str):
     if name in sweep.fixed:
         return sweep.fixed[name]
     scene = _scenes.loads(sweep.scene_toml)
-    return P.Params(scene.dim, scene.parameters)[name]
+    return P.Params(scene.dim, scene.parameters, sweep.solver)[name]
 
 
 def _decl(name: str):

@@ -483,7 +483,10 @@ def main(argv: list[str]) -> int:
     registered: dict[str, object] = {}
     te = imgui.test_engine
 
-    opts = ViewerOptions(scene="dam-break", dim=2, substeps=4, output_dir=output_dir, window_size=(1280, 800))
+    # the thesis' solver: the UI cases below drive its sliders (pressure_constant, the fixed time_step);
+    # the solver combo case switches through every solver, and test_window.py runs the default (dfsph)
+    opts = ViewerOptions(scene="dam-break", dim=2, solver="muller2003", substeps=4, output_dir=output_dir,
+                         window_size=(1280, 800))
     app = ViewerApp(opts)
 
     def register(app_):

@@ -11,7 +11,8 @@ from sphfluid.viewer.controller import STABLE_AFTER_STEPS, FrameClock, ViewerCon
 
 @pytest.fixture
 def controller():
-    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=0.02)
+    # the thesis' solver: its guard names pressure_constant and time_step (the cases below)
+    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=0.02, solver="muller2003")
     return ViewerController(sim, "dam-break", substeps=3)
 
 
@@ -135,3 +136,17 @@ def test_frame_clock_summary():
     assert s["frame_median_ms"] == pytest.approx(30.0)
     assert s["sim_median_ms"] == pytest.approx(10.0) and s["draw_median_ms"] == pytest.approx(20.0)
     assert s["draw_share"] == pytest.approx(2 / 3)
+
+
+def test_switching_solver_gives_it_its_own_defaults_and_keeps_what_was_set():
+    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=0.05)  # dfsph, the default
+    c = ViewerController(sim, "dam-break", substeps=2)
+    assert (sim.params.time_step, sim.params.viscosity) == (1e-3, 1e-3)
+    assert c.set_parameter("gravity", (0.0, -5.0))
+    assert c.switch_solver("muller2003")
+    p = c.sim.params
+    # the thesis' solver is stable only with its own step and viscosity: a dfsph value would blow it up
+    assert (p.time_step, p.viscosity, p.gravity) == (2e-4, 10.0, (0.0, -5.0))
+    assert c.advance() == 2 and c.error is None
+    c.reset_parameters()
+    assert c.switch_solver("dfsph") and c.sim.params.time_step == 1e-3  # defaults stay defaults after a reset

@@ -254,7 +254,7 @@ def restore(ck: Checkpoint):
     scene = _scenes.loads(ck.scene_toml, source=str(meta.get("scene_source", where)),
                           default_name=str(meta.get("scene_name", "scene")))
     try:
-        params = Params(scene.dim, scene.parameters)
+        params = Params(scene.dim, scene.parameters, ck.solver)
     except ParameterError as exc:
         raise CheckpointError(where, f"parameter {exc.key}: {exc.reason}") from None
     if _plain(params.as_dict()) != meta["parameters"]:

@@ -38,6 +38,7 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import json
+import logging
 import math
 import signal
 import threading
@@ -48,6 +49,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .. import params as _params
 from ..guard import UnstableSimulation
 from ..logs import RUN_LOG_FILE, get_logger, run_log
 from . import checkpoint as _checkpoint
@@ -347,9 +349,13 @@ class _StepWatch:
         limit = sim.params.time_step
         if stats.dt < limit * (1.0 - 1e-12):
             if not self.dt_clamped:
-                log.warning("time step clamped: dt = %.4g s < time_step = %.4g s by the solver's stability "
-                            "limits (CFL, viscosity) at t = %.4g s (step %d); run.log counts further clamps",
-                            stats.dt, limit, sim.time, sim.step_count)
+                # for the adaptive solvers time_step is only the upper bound: a shorter step is the
+                # design (the CFL limit, the start's ramp), worth a line in run.log, not a warning
+                adaptive = _params.declaration("cfl_number").applies_to(sim.solver_name)
+                log.log(logging.INFO if adaptive else logging.WARNING,
+                        "time step clamped: dt = %.4g s < time_step = %.4g s by the solver's stability "
+                        "limits (CFL, viscosity) at t = %.4g s (step %d); run.log counts further clamps",
+                        stats.dt, limit, sim.time, sim.step_count)
             self.dt_clamped += 1
             self.min_dt = min(self.min_dt, stats.dt)
         clamped = int(stats.extra.get("clamped", 0) or 0)
@@ -637,6 +643,10 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
                     log.warning("the last good state (t = %.4g s, step %d) is in %s", sim.time, sim.step_count,
                                 folder.path / LAST_GOOD_STATE_FILE)
                 elif status == COMPLETED:
+                    if plan.end_step is not None and sim.time > 0.0:
+                        # a run of N steps: with an adaptive step only the time it reached makes
+                        # `sphfluid run scene.toml` take the same N steps (t + N dt0 does for a fixed one)
+                        folder.write_scene(sim, sim.time, plan.frame_rate, plan.formats)
                     checkpoint(COMPLETED)
         finally:
             if progress is not None:

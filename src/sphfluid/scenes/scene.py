@@ -6,7 +6,7 @@ obstacles, solver, parameter overrides, end time and output settings. Format::
     name = "dam-break"            # optional; defaults to the file name
     description = "..."           # optional
     dimension = 2                 # 2 or 3
-    solver = "muller2003"         # a name from `sphfluid.solvers.names()`
+    solver = "dfsph"              # a name from `sphfluid.solvers.names()`; dfsph if left out
     end_time = 2.0                # s
 
     [domain]                      # the tank: an axis-aligned box, walls on every side
@@ -183,7 +183,7 @@ def from_dict(table: dict, source: str = "<dict>", default_name: str = "scene") 
         raise SceneError(source, "dimension", f"must be 2 or 3, got {dim!r}")
     name = v.string(table, "name", default_name)
     description = v.string(table, "description", "")
-    solver = v.string(table, "solver", "muller2003")
+    solver = v.string(table, "solver", solvers.DEFAULT)
     if solver not in solvers.names():
         raise SceneError(source, "solver", f"unknown solver {solver!r}; choose one of {', '.join(solvers.names())}")
     end_time = v.number(table, "end_time", 2.0, low=0.0, strict_low=True)

@@ -12,6 +12,9 @@ wcsph          Becker & Teschner 2007: Tait EOS, artificial viscosity, Akinci 20
 pcisph         Solenthaler & Pajarola 2009: predictive-corrective pressure, Akinci 2012 walls
 dfsph          Bender & Koschier 2015/2017: divergence-free + constant-density solves
 =============  ==========================================================================
+
+:data:`DEFAULT` (dfsph) is the solver of every built-in scene and of a scene file that
+names none.
 """
 
 from __future__ import annotations
@@ -30,6 +33,10 @@ _REGISTRY: dict[str, type[Solver]] = {
 }
 
 
+#: the solver of water scenes: scene files without ``solver``, every built-in scene, Params()
+DEFAULT = DFSPH.name
+
+
 def names() -> list[str]:
     return list(_REGISTRY)
 
@@ -46,4 +53,4 @@ def register(cls: type[Solver]) -> type[Solver]:
     return cls
 
 
-__all__ = ["Forcing", "InstabilityDetected", "Solver", "StepStats", "names", "get", "register"]
+__all__ = ["DEFAULT", "Forcing", "InstabilityDetected", "Solver", "StepStats", "names", "get", "register"]

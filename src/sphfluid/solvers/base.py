@@ -39,10 +39,11 @@ class StepStats:
 class InstabilityDetected(RuntimeError):
     """Raised by a solver's step when the stability guard rejects its result."""
 
-    def __init__(self, stats: StepStats, reason: str):
+    def __init__(self, stats: StepStats, reason: str, advice: str | None = None):
         super().__init__(reason)
         self.stats = stats
         self.reason = reason
+        self.advice = advice  # the fix, where the solver knows it better than guard.diagnose
 
 
 @dataclass

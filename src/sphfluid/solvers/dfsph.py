@@ -217,6 +217,7 @@ def _sum_max(parts) -> tuple[float, float]:
 
 class DFSPH(ParticleSolver):
     name = "dfsph"
+    guards_density = True
     citation = ("Bender & Koschier 2015/2017, Divergence-Free SPH (for Incompressible and Viscous Fluids); "
                 "boundary: Akinci et al. 2012; surface tension: Akinci et al. 2013")
 

@@ -123,6 +123,7 @@ def _predicted_bnd_density_range(active, v_pred, mass, inv_rho0, rho_b, bvol, bf
 
 class PCISPH(ParticleSolver):
     name = "pcisph"
+    guards_density = True
     citation = ("Solenthaler & Pajarola 2009, Predictive-Corrective Incompressible SPH; "
                 "boundary: Akinci et al. 2012; surface tension: Akinci et al. 2013")
 

@@ -36,12 +36,12 @@ import numpy as np
 
 from ..boundary.akinci2012 import BoundaryPairs, BoundaryParticles, make_boundary
 from ..indexing import DIM_TAGS
-from ..params import Param, declare
+from ..params import Param, declare, declare_defaults
 from ..physics.csf import colour_gradient_pass, curvature_pass, force_pass
 from ..physics.kernels_cubic import CUBIC, WENDLAND, SplineKernel, adhesion_norm, cohesion_moment, cohesion_norm
 from ..physics.sph_passes import (advect_pass, boundary_density_pass, density_pass, max_speed, nonpressure_pass,
                                   normals_pass)
-from .base import Solver, StepStats, density_errors, gravity3, guard_check
+from .base import InstabilityDetected, Solver, StepStats, density_errors, gravity3, guard_check
 
 PARTICLE_SOLVERS = ("wcsph", "pcisph", "dfsph")
 
@@ -65,6 +65,18 @@ declare(
           kind="bool", solvers=PARTICLE_SOLVERS, group="fluid"),
 )
 
+# Water, as these solvers model it: the viscosity is water's at 20 C, 1.0e-3 Pa s (CRC Handbook),
+# and time_step = 1 ms bounds the CFL step. The bound matters for fluid at rest: a 0.3 m pool
+# (2D, dx = 8 mm, DFSPH, 1 s) takes 11.7 / 41 / 82 iterations a step at 1 / 2 / 3 ms (the same
+# wall time) and explodes at 5 ms; moving water is held below ~1 ms by the CFL limit anyway.
+# muller2003 keeps its own: a fixed 0.2 ms step and 10 Pa s, which its linear EOS needs.
+declare_defaults(PARTICLE_SOLVERS, time_step=1e-3, viscosity=1e-3)
+
+# The iterative solvers' guard: a particle compressed by more than this means the pressure solve
+# no longer holds the fluid. Measured (2D, dx = 8 mm, DFSPH): a drop's impact peaks at 12 %; a
+# 0.3 m pool at rest with a 5 ms step grows past 20 % in 0.06 s and then explodes, with the
+# CFL step shrinking towards 1e-6 s instead of stopping.
+DENSITY_COLLAPSE = 0.3
 CAPILLARY_LIMIT = 0.025  # dt <= this * sqrt(rho0 dx^3 / sigma) with csf_surface_tension (time_step)
 RAMP_START = 0.1  # first step: this fraction of time_step
 RAMP_GROWTH = 1.5  # later steps: at most this times the last
@@ -83,6 +95,8 @@ MIN_NEIGHBOURS = {2: 7, 3: 20}
 
 class ParticleSolver(Solver):
     """Shared machinery; subclasses implement ``step`` (and may extend ``time_step``)."""
+
+    guards_density = False  # the iterative solvers (pcisph, dfsph) stop at DENSITY_COLLAPSE
 
     def __init__(self, geometry, dim: int):
         super().__init__(geometry, dim)
@@ -296,6 +310,13 @@ class ParticleSolver(Solver):
         stats.density_error_max = emax
         stats.density_error_avg = eavg
         guard_check(stats, dt, params.support_radius, params.guard_cfl)
+        if self.guards_density and emax > DENSITY_COLLAPSE:
+            raise InstabilityDetected(
+                stats, f"a particle is compressed by {100 * emax:.0f} % (the guard stops at "
+                       f"{100 * DENSITY_COLLAPSE:.0f} %): the pressure solve no longer holds the fluid",
+                advice=f"time_step = {params.time_step:g} s lets the fluid compress faster than the pressure solve "
+                       f"undoes it at particle_spacing = {params.particle_spacing:g} m; use time_step <= "
+                       f"{params.time_step / 2:.2g} s")
         self.commit(state, x=x_new, v=v_new, rho=rho, **fields)
         return stats
 

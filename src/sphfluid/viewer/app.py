@@ -79,7 +79,7 @@ class ViewerOptions:
 
 def build_simulation(options: ViewerOptions) -> Simulation:
     scene = _scenes.load(options.scene, options.dim)
-    params = Params(scene.dim, scene.parameters)
+    params = Params(scene.dim, scene.parameters, options.solver or scene.solver)
     for assignment in options.sets:
         params.set_from_text(assignment)
     return Simulation(scene, params, options.solver)

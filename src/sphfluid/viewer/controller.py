@@ -368,9 +368,8 @@ class ViewerController:
 
     def reset_parameters(self) -> None:
         """Back to the scene's values (and the declared defaults), then rebuild."""
-        fresh = _params.Params(self.dim, self.sim.scene.parameters)
-        for k, v in fresh.as_dict().items():
-            self.sim.params.set(k, v)
+        # assign, not set: the defaults stay defaults, so a later solver switch re-defaults them
+        self.sim.params.assign(_params.Params(self.dim, self.sim.scene.parameters, self.solver_name))
         self.pending.clear()
         self.reset()
         self.notice = "parameters reset to the scene's values"
