@@ -160,7 +160,8 @@ CORE_PARAMETERS: tuple[Param, ...] = (
        "Scales negative pressures (rho < rho0): 1 is the thesis' p = k (rho - rho0); 0 clamps p >= 0, "
        "removing the suction on free-surface particles.", symbol="", solvers=("muller2003",), group="fluid"),
     _P("viscosity", "Pa s", 10.0, 0.0, 1e4,
-       "Dynamic viscosity mu of the viscosity force, Mueller et al. 2003 eq. (14).", symbol="mu", log=True, group="fluid"),
+       "Dynamic viscosity mu: Mueller et al. 2003 eq. (14) in muller2003, Morris et al. 1997 in the others "
+       "(water: 1e-3).", symbol="mu", log=True, group="fluid"),
     _P("surface_tension", "N/m", 0.0728, 0.0, 1e3,
        "Surface tension coefficient sigma of the colour-field force, Mueller et al. 2003 eq. (19).",
        symbol="sigma", log=True, group="fluid"),

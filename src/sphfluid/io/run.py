@@ -361,9 +361,12 @@ class _StepWatch:
         clamped = int(stats.extra.get("clamped", 0) or 0)
         if clamped:
             if not self.wall_clamped_steps:
+                # measured on the obstacles scene (2D, dfsph): a smaller time_step or cfl_number makes it
+                # act more often, not less (66 -> 392 and 104 clamps in 2 s), so no parameter is advised
                 log.warning("the last-resort wall clamp moved %d particle(s) out of the solids at t = %.4g s "
-                            "(step %d): the boundary did not hold them; consider a smaller time_step",
-                            clamped, sim.time, sim.step_count)
+                            "(step %d): the boundary particles did not hold them, so they were put back on the "
+                            "surface (none is left inside); it happens where fluid is squeezed into a concave "
+                            "corner or flows over a sharp edge", clamped, sim.time, sim.step_count)
             self.wall_clamped_steps += 1
             self.wall_clamped_particles += clamped
 
