@@ -143,21 +143,22 @@ def test_non_finite_input_is_caught(field, bad, solver):
         sim.run(steps=5)
 
 
-@pytest.mark.parametrize("solver", ("pcisph", "dfsph"))
-def test_a_pool_compressed_by_a_long_step_stops_with_the_step_to_use(solver):
-    """A pool at rest, 30 layers, time_step 10 ms: gravity compresses it by 5 % of dx a step, more than
-    the pressure solve undoes, and the bottom particles are squeezed until the run explodes with a CFL
-    step shrinking towards zero. The guard stops it at DENSITY_COLLAPSE (30 %) with the last good
-    state (measured: DFSPH trips at step 25, t = 0.12 s) and names time_step; the advised step holds."""
+def _pool(solver, time_step, **extra):
+    """A 0.5 m wide pool 0.3 m deep at rest (30 layers at dx = 1 cm)."""
     from sphfluid.scenes import from_dict  # noqa: PLC0415
 
-    def pool(time_step):
-        return sphfluid.Simulation(from_dict({
-            "dimension": 2, "solver": solver, "domain": {"lower": [0, 0], "upper": [0.5, 0.6]},
-            "fluid": [{"shape": "box", "lower": [0, 0], "upper": [0.5, 0.3]}],
-            "parameters": {"particle_spacing": 0.01, "time_step": time_step}}))
+    return sphfluid.Simulation(from_dict({
+        "dimension": 2, "solver": solver, "domain": {"lower": [0, 0], "upper": [0.5, 0.6]},
+        "fluid": [{"shape": "box", "lower": [0, 0], "upper": [0.5, 0.3]}],
+        "parameters": {"particle_spacing": 0.01, "time_step": time_step, **extra}}))
 
-    sim = pool(0.01)
+
+def test_a_pool_compressed_by_a_long_step_stops_with_the_step_to_use():
+    """PCISPH, a pool at rest, time_step 10 ms: gravity compresses it by 5 % of dx a step, more than
+    the pressure solve undoes, and the bottom particles are squeezed until the run explodes with a CFL
+    step shrinking towards zero. The guard stops it at DENSITY_COLLAPSE (30 %) with the last good
+    state (measured: step 32, t = 0.125 s) and names time_step; the advised step holds."""
+    sim = _pool("pcisph", 0.01)
     exc, before = run_until_unstable(sim)
     assert "compressed" in str(exc) and "The last good state is kept" in str(exc)
     advised = number_after(str(exc), "use time_step")
@@ -165,9 +166,38 @@ def test_a_pool_compressed_by_a_long_step_stops_with_the_step_to_use(solver):
     now = sim.state.by_id()
     np.testing.assert_array_equal(now.x, before.x)
     assert (now.rho / 1000.0 - 1.0).max() <= 0.3  # compression; the free surface is below rho0
-    sim = pool(advised)
+    sim = _pool("pcisph", advised)
     sim.run(until=1.0)  # no guard stop
     assert (sim.state.rho / 1000.0 - 1.0).max() < 0.05
+
+
+def test_the_density_guard_stops_dfsph_with_the_last_good_state(monkeypatch):
+    """DFSPH's step control holds the pool of the test above (next test), so its guard is checked
+    with the threshold lowered to 0.2 %, which the first steps of a dam break exceed."""
+    from sphfluid.solvers import pressure_base  # noqa: PLC0415
+
+    monkeypatch.setattr(pressure_base, "DENSITY_COLLAPSE", 0.002)
+    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=0.02)
+    exc, before = run_until_unstable(sim)
+    assert "compressed" in str(exc) and "time_step" in str(exc)
+    np.testing.assert_array_equal(sim.state.by_id().v, before.v)
+    assert sim.last_stats is None or sim.last_stats.density_error_max <= 0.002
+
+
+def test_dfsph_holds_a_pool_at_rest_whatever_the_time_step():
+    """A pool at rest sets no CFL limit, and with time_step 10 ms it would need hundreds of
+    iterations a step (11.7 / 41 / 82 at 1 / 2 / 3 ms for a 0.3 m pool at dx = 8 mm, measured) and
+    then explode. The step follows the density solve's iterations (TARGET_ITERATIONS = 30) instead:
+    no guard stop, the compression stays below 1 %, and the step settles where the solve takes
+    ~30 iterations."""
+    sim = _pool("dfsph", 0.01)
+    iterations, steps = [], []
+    sim.run(until=1.0, callback=lambda s, st: (iterations.append(st.extra["density_iterations"]),
+                                                steps.append(st.dt)))
+    assert (sim.state.rho / 1000.0 - 1.0).max() < 0.01
+    late = slice(len(steps) // 2, None)
+    assert 15 <= np.mean(iterations[late]) <= 45
+    assert 1e-3 < np.mean(steps[late]) < 5e-3
 
 
 def test_suggested_time_step_satisfies_every_limit():

@@ -183,16 +183,16 @@ def test_each_solver_gets_its_own_defaults_and_keeps_what_was_set():
     assert Params(2).solver == sphfluid.solvers.DEFAULT == "dfsph"
     thesis, water = Params(2, solver="muller2003"), Params(2, solver="dfsph")
     assert (thesis.time_step, thesis.viscosity) == (2e-4, 10.0)
-    assert (water.time_step, water.viscosity) == (1e-3, 1e-3)
+    assert (water.time_step, water.viscosity) == (2e-3, 1e-3)
     params = Params(2, {"viscosity": 3.0}, solver="muller2003")
     params.set_from_text("gravity=0,-5")
     params.use_solver("pcisph")
     # what was set stays; every default follows the new solver
-    assert (params.viscosity, params.gravity, params.time_step) == (3.0, (0.0, -5.0), 1e-3)
+    assert (params.viscosity, params.gravity, params.time_step) == (3.0, (0.0, -5.0), 2e-3)
     assert params.explicit() == {"viscosity": 3.0, "gravity": (0.0, -5.0)}
     copy = params.copy()
     copy.use_solver("muller2003")
-    assert (copy.viscosity, copy.time_step) == (3.0, 2e-4) and params.time_step == 1e-3
+    assert (copy.viscosity, copy.time_step) == (3.0, 2e-4) and params.time_step == 2e-3
 
 
 def test_a_simulation_re_defaults_its_parameters_when_the_solver_changes():
@@ -200,5 +200,5 @@ def test_a_simulation_re_defaults_its_parameters_when_the_solver_changes():
                                          gravity=(0.0, -3.0))
     assert sim.params.time_step == 2e-4
     sim.reset(solver="dfsph")
-    assert (sim.params.solver, sim.params.time_step, sim.params.viscosity) == ("dfsph", 1e-3, 1e-3)
+    assert (sim.params.solver, sim.params.time_step, sim.params.viscosity) == ("dfsph", 2e-3, 1e-3)
     assert sim.params.gravity == (0.0, -3.0)  # set by the caller: kept

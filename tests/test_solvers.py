@@ -229,9 +229,9 @@ def test_dam_break_past_obstacles_no_leak_and_mass_kept(dim, solver):
     # the boundary particles keep the fluid out on their own: the last-resort clamp (almost) never acts.
     # dfsph: never; the explicit and the predictive solver let a few of the fastest particles reach a
     # surface where the water hits it head-on: at this coarse 3D spacing 1 in 5000 particle-steps with
-    # mu = 10 Pa s, and with water's 1e-3 Pa s (the default since 2026-12-18) pcisph 1 in 1200
-    # (203 clamps in 404 steps of 600 particles)
-    limit = 1e-5 if solver == "dfsph" else 1e-3
+    # mu = 10 Pa s and dt <= 0.2 ms, and with the defaults since 2026-12-18 (water's 1e-3 Pa s, dt <=
+    # 2 ms) pcisph 1 in 800 (141 clamps in 204 steps of 600 particles; 6e-4 to 1.5e-3 at 1 to 2.5 ms)
+    limit = 1e-5 if solver == "dfsph" else 2e-3
     assert clamped <= limit * steps * s.n, f"clamp acted {clamped} times in {steps} steps of {s.n} particles"
     # and the water really moved (the obstacles were hit)
     assert s.x[:, 0].max() > 0.45

@@ -141,7 +141,7 @@ def test_frame_clock_summary():
 def test_switching_solver_gives_it_its_own_defaults_and_keeps_what_was_set():
     sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=0.05)  # dfsph, the default
     c = ViewerController(sim, "dam-break", substeps=2)
-    assert (sim.params.time_step, sim.params.viscosity) == (1e-3, 1e-3)
+    assert (sim.params.time_step, sim.params.viscosity) == (2e-3, 1e-3)
     assert c.set_parameter("gravity", (0.0, -5.0))
     assert c.switch_solver("muller2003")
     p = c.sim.params
@@ -149,4 +149,4 @@ def test_switching_solver_gives_it_its_own_defaults_and_keeps_what_was_set():
     assert (p.time_step, p.viscosity, p.gravity) == (2e-4, 10.0, (0.0, -5.0))
     assert c.advance() == 2 and c.error is None
     c.reset_parameters()
-    assert c.switch_solver("dfsph") and c.sim.params.time_step == 1e-3  # defaults stay defaults after a reset
+    assert c.switch_solver("dfsph") and c.sim.params.time_step == 2e-3  # defaults stay defaults after a reset

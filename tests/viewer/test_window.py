@@ -79,9 +79,11 @@ def test_benchmark_frames_prints_statistics(window_env):
 
 def test_benchmark_with_frame_pacing_and_gl_points(window_env):
     # --max-fps 30: no frame starts sooner than 1/30 s after the last; the wait is idle time,
-    # not drawing. --particle-renderer gl: the GL point sprites, which GPUs get, also work here
-    proc = _run_main(["dam-break", "--benchmark-frames", "20", "--substeps", "1", "--max-fps", "30",
-                      "--particle-renderer", "gl"], window_env)
+    # not drawing. --particle-renderer gl: the GL point sprites, which GPUs get, also work here.
+    # muller2003: its cheap fixed steps leave idle time in every frame even on a loaded machine
+    # (dfsph's 1-substep frames failed the idle check twice in full-suite runs, never alone)
+    proc = _run_main(["dam-break", "--solver", "muller2003", "--benchmark-frames", "20", "--substeps", "1",
+                      "--max-fps", "30", "--particle-renderer", "gl"], window_env)
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = proc.stdout
     assert "paced at 30 fps" in out, out

@@ -408,5 +408,5 @@ class DFSPH(ParticleSolver):
                     dfsph_kappa=new_kappa, dfsph_kappa_v=new_kappa_v)
         self._kappa_b = new_kappa_b
         self._kappa_bv = new_kappa_bv
-        self.note_step(dt, it < params.dfsph_max_iterations)
+        self.note_step(dt, it < params.dfsph_max_iterations, it)
         return stats

@@ -189,5 +189,5 @@ class PCISPH(ParticleSolver):
         stats = StepStats(dt=dt, max_speed=0.0, iterations=it)
         stats.extra.update(predicted_density_error_avg=avg, predicted_density_error_max=worst)
         self.finish(state, params, dt, rho, v, stats, a=a, p=p)
-        self.note_step(dt, it < params.pcisph_max_iterations)
+        self.note_step(dt, it < params.pcisph_max_iterations, it)
         return stats

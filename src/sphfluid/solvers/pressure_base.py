@@ -16,7 +16,10 @@ takes time_step / 10, each later one at most 1.5 times the last, and a step whos
 solve hit its iteration limit makes the next one 0.9 times as long (an iterative solver
 carries a column's weight one particle layer per sweep, so a tall column released from rest
 needs many sweeps in its first steps; halving instead made a tall tank erupt, because the
-compression a capped solve leaves must then be removed within an ever shorter step).
+compression a capped solve leaves must then be removed within an ever shorter step). In
+pcisph and dfsph the next step also follows the density solve's iteration count: at most
+sqrt(30 / iterations) times the last, within [0.9, 1.5] (TARGET_ITERATIONS), which holds
+fluid at rest, where the speed sets no limit, at a step its solve can carry.
 With ``csf_surface_tension`` the capillary limit is dt <= 0.025 sqrt(rho0 dx^3 / sigma).
 
 Surface tension is Akinci, Akinci & Teschner 2013 [AAT13]. Its coefficient gamma is set
@@ -66,11 +69,13 @@ declare(
 )
 
 # Water, as these solvers model it: the viscosity is water's at 20 C, 1.0e-3 Pa s (CRC Handbook),
-# and time_step = 1 ms bounds the CFL step. The bound matters for fluid at rest: a 0.3 m pool
-# (2D, dx = 8 mm, DFSPH, 1 s) takes 11.7 / 41 / 82 iterations a step at 1 / 2 / 3 ms (the same
-# wall time) and explodes at 5 ms; moving water is held below ~1 ms by the CFL limit anyway.
+# and time_step = 2 ms bounds the CFL step. Moving water in 2D is held below ~1 ms by the CFL
+# limit anyway; in 3D at the library's dx = 25 mm the bound sets the pace (the 3D dam break to
+# 0.5 s: 9.1 / 5.8 / 4.7 s wall at 1 / 2 / 2.5 ms), and fluid at rest is held by TARGET_ITERATIONS
+# (below). 2.5 ms was not taken: on the coarse 3D obstacle course of tests/test_solvers.py
+# (dx = 3 cm) DFSPH's last-resort clamp then acts (10 times in 164 steps; never up to 2 ms).
 # muller2003 keeps its own: a fixed 0.2 ms step and 10 Pa s, which its linear EOS needs.
-declare_defaults(PARTICLE_SOLVERS, time_step=1e-3, viscosity=1e-3)
+declare_defaults(PARTICLE_SOLVERS, time_step=2e-3, viscosity=1e-3)
 
 # The iterative solvers' guard: a particle compressed by more than this means the pressure solve
 # no longer holds the fluid. Measured (2D, dx = 8 mm, DFSPH): a drop's impact peaks at 12 %; a
@@ -87,6 +92,15 @@ RAMP_GROWTH = 1.5  # later steps: at most this times the last
 # 3.8 m/s by t = 0.05 s); with 0.9 it stays below 0.15 m/s (H/dx = 80) and 0.23 m/s (120) in its
 # first 0.3 s and settles. tests/test_solvers.py test_tall_tank_released_from_rest_does_not_erupt
 RAMP_UNCONVERGED = 0.9
+# The iterative solvers' step also follows their density solve's iteration count, which grows as
+# dt^2 for fluid at rest (gravity compresses it by g dt^2 a step and the solve must undo that):
+# the next step may grow or shrink by sqrt(TARGET_ITERATIONS / iterations), within [0.9, 1.5],
+# so it settles where the solve takes ~30 iterations. Measured (DFSPH, 0.3 m pool at rest, 2D,
+# dx = 8 mm, 1 s): without it 11.7 / 41 / 82 iterations at time_step 1 / 2 / 3 ms and an
+# explosion at 5 ms; with it the pool at time_step 5 ms runs at ~2 ms (34.7 iterations, 7.2 s
+# wall against 6.2 s at 1 ms). Moving water is CFL-limited long before (the DFSPH bench: the same
+# 649 steps with and without it). Shrinking faster than 0.9 a step is what RAMP_UNCONVERGED avoids.
+TARGET_ITERATIONS = 30
 
 #: smallest neighbour count (fluid + boundary) for the DFSPH divergence solve, per dimension
 #: (SPlisHSPlasH's choice): particles with fewer sit at the free surface and are left alone.
@@ -112,6 +126,7 @@ class ParticleSolver(Solver):
         self.pairs = BoundaryPairs()
         self._last_dt = 0.0
         self._unconverged = False
+        self._iterations = 0
 
     # --- configuration ------------------------------------------------------------------
     def set_periodic(self, axes) -> None:
@@ -346,7 +361,10 @@ class ParticleSolver(Solver):
         dt = min(dt, self.extra_time_step_limit(state, params))
         prev = self._last_dt if state.step > 0 else 0.0
         if prev > 0.0:
-            dt = min(dt, (RAMP_UNCONVERGED if self._unconverged else RAMP_GROWTH) * prev)
+            factor = RAMP_UNCONVERGED if self._unconverged else RAMP_GROWTH
+            if self._iterations > 0:  # the iterative solvers (note_step)
+                factor = min(factor, max(RAMP_UNCONVERGED, math.sqrt(TARGET_ITERATIONS / self._iterations)))
+            dt = min(dt, factor * prev)
         else:
             dt = min(dt, RAMP_START * params.time_step)
         self._dt_key, self._dt = key, dt
@@ -355,15 +373,18 @@ class ParticleSolver(Solver):
     def carried_state(self) -> dict[str, np.ndarray]:
         """The time-step ramp and the last largest acceleration (checkpoints, base.Solver)."""
         return {"last_dt": np.float64(self._last_dt), "unconverged": np.bool_(self._unconverged),
-                "last_accel_max": np.float64(self.last_accel_max)}
+                "last_iterations": np.int64(self._iterations), "last_accel_max": np.float64(self.last_accel_max)}
 
     def restore_carried_state(self, saved: dict[str, np.ndarray]) -> None:
         self._last_dt = float(saved.get("last_dt", 0.0))
         self._unconverged = bool(saved.get("unconverged", False))
+        self._iterations = int(saved.get("last_iterations", 0))
         self.last_accel_max = float(saved.get("last_accel_max", 0.0))
         self._dt_key = None
 
-    def note_step(self, dt: float, converged: bool) -> None:
-        """Record the step just taken, for the ramp of :meth:`time_step`."""
+    def note_step(self, dt: float, converged: bool, iterations: int = 0) -> None:
+        """Record the step just taken, for the ramp of :meth:`time_step` (``iterations``: of the
+        density solve, which the next step follows; 0 for solvers without one)."""
         self._last_dt = dt
         self._unconverged = not converged
+        self._iterations = iterations
