@@ -378,8 +378,10 @@ def cmd_run(args) -> int:
     end_time = None if args.steps is not None else (args.time if args.time is not None else sim.scene.end_time)
     if not args.quiet:
         until = f"{args.steps} steps" if args.steps is not None else f"until t = {end_time:g} s"
+        adaptive = _params.declaration("cfl_number").applies_to(sim.solver_name)  # time_step only bounds dt
+        step = f"dt <= {sim.params.time_step:g} s (CFL)" if adaptive else f"dt = {sim.params.time_step:g} s"
         print(f"sphfluid run: {sim.scene.name} ({sim.dim}D, {sim.solver_name}), {sim.state.n} particles, "
-              f"dt = {sim.params.time_step:g} s, {until} -> {folder.path}", flush=True)
+              f"{step}, {until} -> {folder.path}", flush=True)
     bar = ProgressBar(sim, end_time, args.steps, enabled=not (args.no_progress or args.quiet))
     checkpoints = dict(checkpoint_every=getattr(args, "checkpoint_every", None),
                        checkpoint_seconds=getattr(args, "checkpoint_seconds", _run.DEFAULT_CHECKPOINT_SECONDS))

@@ -575,9 +575,10 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
     try:
         if resumed_from is None:
             target = (f"{plan.target_steps} steps" if plan.end_step is not None else f"until t = {plan.end_time:g} s")
-            log.info("run %s (%dD, %s): %d particles, dt = %g s, %s, frames at %g/s as %s -> %s", sim.scene.name,
-                     sim.dim, sim.solver_name, sim.state.n, sim.params.time_step, target, plan.frame_rate,
-                     ", ".join(plan.formats), folder.path)
+            adaptive = _params.declaration("cfl_number").applies_to(sim.solver_name)  # time_step only bounds dt
+            log.info("run %s (%dD, %s): %d particles, dt %s %g s, %s, frames at %g/s as %s -> %s", sim.scene.name,
+                     sim.dim, sim.solver_name, sim.state.n, "<=" if adaptive else "=", sim.params.time_step, target,
+                     plan.frame_rate, ", ".join(plan.formats), folder.path)
             folder.write_scene(sim, resolved_end if resolved_end is not None else sim.scene.end_time,
                                plan.frame_rate, plan.formats)
         else:
