@@ -163,7 +163,8 @@ CORE_PARAMETERS: tuple[Param, ...] = (
        "Dynamic viscosity mu: Mueller et al. 2003 eq. (14) in muller2003, Morris et al. 1997 in the others "
        "(water: 1e-3).", symbol="mu", log=True, group="fluid"),
     _P("surface_tension", "N/m", 0.0728, 0.0, 1e3,
-       "Surface tension coefficient sigma of the colour-field force, Mueller et al. 2003 eq. (19).",
+       "Surface tension sigma: the colour-field force of Mueller et al. 2003 eq. (19) in muller2003, "
+       "Akinci et al. 2013 cohesion and curvature (or CSF) in the others (water: 0.0728).",
        symbol="sigma", log=True, group="fluid"),
     _P("surface_threshold", "1", 0.5, 0.0, 10.0,
        "Surface tension acts where |grad c| > threshold / h (Mueller et al. 2003 sec. 4.4: l), dimensionless.",

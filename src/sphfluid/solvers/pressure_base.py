@@ -78,9 +78,10 @@ declare(
 declare_defaults(PARTICLE_SOLVERS, time_step=2e-3, viscosity=1e-3)
 
 # The iterative solvers' guard: a particle compressed by more than this means the pressure solve
-# no longer holds the fluid. Measured (2D, dx = 8 mm, DFSPH): a drop's impact peaks at 12 %; a
-# 0.3 m pool at rest with a 5 ms step grows past 20 % in 0.06 s and then explodes, with the
-# CFL step shrinking towards 1e-6 s instead of stopping.
+# no longer holds the fluid. Measured (2D): a drop's impact peaks at 9-14 % (dx = 8 mm, DFSPH);
+# PCISPH on a 1 cm pool at rest with time_step 10 ms passes 30 % at step 32 and then explodes,
+# the CFL step shrinking towards 1e-6 s instead of stopping, as DFSPH did at 5 ms (dx = 8 mm)
+# before its step followed the iteration count (TARGET_ITERATIONS).
 DENSITY_COLLAPSE = 0.3
 CAPILLARY_LIMIT = 0.025  # dt <= this * sqrt(rho0 dx^3 / sigma) with csf_surface_tension (time_step)
 RAMP_START = 0.1  # first step: this fraction of time_step
