@@ -378,8 +378,8 @@ def cmd_run(args) -> int:
     end_time = None if args.steps is not None else (args.time if args.time is not None else sim.scene.end_time)
     if not args.quiet:
         until = f"{args.steps} steps" if args.steps is not None else f"until t = {end_time:g} s"
-        adaptive = _params.declaration("cfl_number").applies_to(sim.solver_name)  # time_step only bounds dt
-        step = f"dt <= {sim.params.time_step:g} s (CFL)" if adaptive else f"dt = {sim.params.time_step:g} s"
+        step = (f"dt <= {sim.params.time_step:g} s (CFL)" if sim.solver.adaptive_step
+                else f"dt = {sim.params.time_step:g} s")
         print(f"sphfluid run: {sim.scene.name} ({sim.dim}D, {sim.solver_name}), {sim.state.n} particles, "
               f"{step}, {until} -> {folder.path}", flush=True)
     bar = ProgressBar(sim, end_time, args.steps, enabled=not (args.no_progress or args.quiet))

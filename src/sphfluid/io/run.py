@@ -49,7 +49,6 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from .. import params as _params
 from ..guard import UnstableSimulation
 from ..logs import RUN_LOG_FILE, get_logger, run_log
 from . import checkpoint as _checkpoint
@@ -351,8 +350,7 @@ class _StepWatch:
             if not self.dt_clamped:
                 # for the adaptive solvers time_step is only the upper bound: a shorter step is the
                 # design (the CFL limit, the start's ramp), worth a line in run.log, not a warning
-                adaptive = _params.declaration("cfl_number").applies_to(sim.solver_name)
-                log.log(logging.INFO if adaptive else logging.WARNING,
+                log.log(logging.INFO if sim.solver.adaptive_step else logging.WARNING,
                         "time step clamped: dt = %.4g s < time_step = %.4g s by the solver's stability "
                         "limits (CFL, viscosity) at t = %.4g s (step %d); run.log counts further clamps",
                         stats.dt, limit, sim.time, sim.step_count)
@@ -575,10 +573,9 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
     try:
         if resumed_from is None:
             target = (f"{plan.target_steps} steps" if plan.end_step is not None else f"until t = {plan.end_time:g} s")
-            adaptive = _params.declaration("cfl_number").applies_to(sim.solver_name)  # time_step only bounds dt
             log.info("run %s (%dD, %s): %d particles, dt %s %g s, %s, frames at %g/s as %s -> %s", sim.scene.name,
-                     sim.dim, sim.solver_name, sim.state.n, "<=" if adaptive else "=", sim.params.time_step, target,
-                     plan.frame_rate, ", ".join(plan.formats), folder.path)
+                     sim.dim, sim.solver_name, sim.state.n, "<=" if sim.solver.adaptive_step else "=",
+                     sim.params.time_step, target, plan.frame_rate, ", ".join(plan.formats), folder.path)
             folder.write_scene(sim, resolved_end if resolved_end is not None else sim.scene.end_time,
                                plan.frame_rate, plan.formats)
         else:

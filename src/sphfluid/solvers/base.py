@@ -99,6 +99,7 @@ class Solver:
 
     name = "base"
     citation = ""
+    adaptive_step = False  # True: time_step only bounds the step the solver picks (messages say dt <= ...)
 
     def __init__(self, geometry, dim: int):
         self.geometry = geometry

@@ -111,6 +111,7 @@ MIN_NEIGHBOURS = {2: 7, 3: 20}
 class ParticleSolver(Solver):
     """Shared machinery; subclasses implement ``step`` (and may extend ``time_step``)."""
 
+    adaptive_step = True  # dt = min(time_step, CFL, ...): see time_step
     guards_density = False  # the iterative solvers (pcisph, dfsph) stop at DENSITY_COLLAPSE
 
     def __init__(self, geometry, dim: int):
