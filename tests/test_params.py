@@ -202,3 +202,14 @@ def test_a_simulation_re_defaults_its_parameters_when_the_solver_changes():
     sim.reset(solver="dfsph")
     assert (sim.params.solver, sim.params.time_step, sim.params.viscosity) == ("dfsph", 2e-3, 1e-3)
     assert sim.params.gravity == (0.0, -3.0)  # set by the caller: kept
+
+
+def test_a_solver_subclass_inherits_its_parents_defaults(monkeypatch):
+    from sphfluid.solvers.muller2003 import Muller2003  # noqa: PLC0415
+
+    class Variant(Muller2003):
+        name = "test-variant"
+
+    monkeypatch.setitem(sphfluid.solvers._REGISTRY, Variant.name, Variant)
+    assert (Params(2, solver="test-variant").time_step, Params(2, solver="test-variant").viscosity) == (2e-4, 10.0)
+    assert Params(2, solver="not-a-solver").time_step == 2e-3  # unknown names get the declared (water's) defaults

@@ -6,10 +6,10 @@ viewer's sliders are all generated from these declarations, so they cannot disag
 The core ones are below; each solver module declares its own with :func:`declare`
 (``solvers/`` imports them all), and :func:`all_parameters` lists the union.
 
-A default may depend on the solver: the thesis' muller2003 needs a small fixed step and a
-large viscosity to stay stable, while the pressure solvers take the step their CFL limit
-allows and water's own viscosity. A solver module states its own defaults with
-:func:`declare_defaults`; :class:`Params` is built for one solver and, when the solver
+A default may depend on the solver. The declared ones are water's, for the default solver
+(dfsph) and the other pressure solvers; the thesis' muller2003 needs a small fixed step and a
+large viscosity to stay stable, and states them in its class's ``parameter_defaults``
+(inherited by subclasses); :class:`Params` is built for one solver and, when the solver
 changes, re-defaults every value nobody set (:meth:`Params.use_solver`).
 
 Units are SI. Viscosity is the *dynamic* viscosity mu (Pa s), as in Mueller et al.
@@ -61,7 +61,7 @@ class Param:
 
     def default_for(self, dim: int, solver: str | None = None) -> Any:
         """The default in ``dim`` dimensions for ``solver`` (None: the declared default)."""
-        value = _SOLVER_DEFAULTS.get(solver, {}).get(self.name, self.default) if solver else self.default
+        value = _defaults_of(solver).get(self.name, self.default) if solver else self.default
         if self.kind == "vector":
             d = tuple(float(c) for c in value)
             # Declared in 3D (y up); 2D drops z.
@@ -70,8 +70,9 @@ class Param:
 
     def solver_defaults(self) -> list[tuple[str, Any]]:
         """(solver, default) for every solver whose default differs from the declared one."""
-        return [(s, d[self.name]) for s, d in _SOLVER_DEFAULTS.items()
-                if self.name in d and d[self.name] != self.default]
+        from . import solvers  # noqa: PLC0415  (import cycle: solvers import params)
+        return [(s, _defaults_of(s)[self.name]) for s in solvers.names()
+                if _defaults_of(s).get(self.name, self.default) != self.default]
 
     def validate(self, value: Any, dim: int) -> Any:
         """Return the value converted to its canonical type, or raise ParameterError."""
@@ -143,7 +144,7 @@ _P = Param
 #: Order is the order of the docs table and the viewer panel.
 CORE_PARAMETERS: tuple[Param, ...] = (
     # --- time and resolution ---
-    _P("time_step", "s", 2e-4, 1e-7, 1e-2,
+    _P("time_step", "s", 2e-3, 1e-7, 1e-2,
        "Time step dt: fixed for muller2003; the upper bound of the adaptive (CFL) step for the others.",
        symbol="dt", log=True, group="time"),
     _P("particle_spacing", "m", 0.01, 1e-4, 1.0, "Initial distance between neighbouring particles; sets the particle count.",
@@ -159,7 +160,7 @@ CORE_PARAMETERS: tuple[Param, ...] = (
     _P("negative_pressure_factor", "1", 1.0, 0.0, 1.0,
        "Scales negative pressures (rho < rho0): 1 is the thesis' p = k (rho - rho0); 0 clamps p >= 0, "
        "removing the suction on free-surface particles.", symbol="", solvers=("muller2003",), group="fluid"),
-    _P("viscosity", "Pa s", 10.0, 0.0, 1e4,
+    _P("viscosity", "Pa s", 1e-3, 0.0, 1e4,
        "Dynamic viscosity mu: Mueller et al. 2003 eq. (14) in muller2003, Morris et al. 1997 in the others "
        "(water: 1e-3).", symbol="mu", log=True, group="fluid"),
     _P("surface_tension", "N/m", 0.0728, 0.0, 1e3,
@@ -190,8 +191,6 @@ CORE_PARAMETERS: tuple[Param, ...] = (
 )
 
 _BY_NAME: dict[str, Param] = {p.name: p for p in CORE_PARAMETERS}
-#: solver -> {parameter: default}, where a solver's default differs from the declared one
-_SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {}
 
 
 def declare(*decls: Param) -> None:
@@ -203,15 +202,13 @@ def declare(*decls: Param) -> None:
         _BY_NAME[p.name] = p
 
 
-def declare_defaults(solvers: Iterable[str], **defaults: Any) -> None:
-    """Give the named solvers their own defaults for declared parameters (at import of a solver module)."""
-    for name, value in defaults.items():
-        decl = _BY_NAME.get(name)
-        if decl is None:
-            raise ValueError(f"declare_defaults: parameter {name!r} is not declared")
-        value = decl.validate(value, len(decl.default) if decl.kind == "vector" else 3)
-        for solver in solvers:
-            _SOLVER_DEFAULTS.setdefault(solver, {})[name] = value
+def _defaults_of(solver: str) -> dict[str, Any]:
+    """The solver class's own defaults (``Solver.parameter_defaults``); {} for an unknown name."""
+    from . import solvers  # noqa: PLC0415  (import cycle: solvers import params)
+    try:
+        return solvers.get(solver).parameter_defaults
+    except KeyError:
+        return {}
 
 
 def default_solver() -> str:

@@ -100,6 +100,7 @@ class Solver:
     name = "base"
     citation = ""
     adaptive_step = False  # True: time_step only bounds the step the solver picks (messages say dt <= ...)
+    parameter_defaults: dict = {}  # the solver's own defaults where the declared ones do not suit it (params.py)
 
     def __init__(self, geometry, dim: int):
         self.geometry = geometry

@@ -32,7 +32,6 @@ from ..physics.density import density_poly6_linear_eos, lists_and_density_poly6
 from ..physics.forces import muller_step
 from .base import Solver, StepStats, gravity3, guard_check
 
-
 #: every this many list builds the solver times each search kernel on PROBE_STEPS builds
 PROBE_INTERVAL = 200
 PROBE_STEPS = 2
@@ -74,6 +73,10 @@ class FasterOfTwo:
 class Muller2003(Solver):
     name = "muller2003"
     citation = "Mueller, Charypar & Gross 2003, Particle-Based Fluid Simulation for Interactive Applications"
+    # The thesis' fluid is not water: its linear EOS p = k (rho - rho0), k = 500 m^2/s^2 by default,
+    # is stable at a fixed 0.2 ms step and with a viscosity of 10 Pa s (this solver's defaults since
+    # the first release); the others default to water's 1e-3 Pa s and a 2 ms bound (params.py)
+    parameter_defaults = {"time_step": 2e-4, "viscosity": 10.0}
 
     def __init__(self, geometry, dim: int):
         super().__init__(geometry, dim)

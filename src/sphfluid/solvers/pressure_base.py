@@ -39,7 +39,7 @@ import numpy as np
 
 from ..boundary.akinci2012 import BoundaryPairs, BoundaryParticles, make_boundary
 from ..indexing import DIM_TAGS
-from ..params import Param, declare, declare_defaults
+from ..params import Param, declare
 from ..physics.csf import colour_gradient_pass, curvature_pass, force_pass
 from ..physics.kernels_cubic import CUBIC, WENDLAND, SplineKernel, adhesion_norm, cohesion_moment, cohesion_norm
 from ..physics.sph_passes import (advect_pass, boundary_density_pass, density_pass, max_speed, nonpressure_pass,
@@ -68,14 +68,13 @@ declare(
           kind="bool", solvers=PARTICLE_SOLVERS, group="fluid"),
 )
 
-# Water, as these solvers model it: the viscosity is water's at 20 C, 1.0e-3 Pa s (CRC Handbook),
-# and time_step = 2 ms bounds the CFL step. Moving water in 2D is held below ~1 ms by the CFL
-# limit anyway; in 3D at the library's dx = 25 mm the bound sets the pace (the 3D dam break to
-# 0.5 s: 9.1 / 5.8 / 4.7 s wall at 1 / 2 / 2.5 ms), and fluid at rest is held by TARGET_ITERATIONS
-# (below). 2.5 ms was not taken: on the coarse 3D obstacle course of tests/test_solvers.py
-# (dx = 3 cm) DFSPH's last-resort clamp then acts (10 times in 164 steps; never up to 2 ms).
-# muller2003 keeps its own: a fixed 0.2 ms step and 10 Pa s, which its linear EOS needs.
-declare_defaults(PARTICLE_SOLVERS, time_step=2e-3, viscosity=1e-3)
+# The declared defaults (params.py) are water's, for these solvers: the viscosity of water at
+# 20 C, 1.0e-3 Pa s (CRC Handbook), and time_step = 2 ms as the bound of the CFL step. Moving
+# water in 2D is held below ~1 ms by the CFL limit anyway; in 3D at the library's dx = 25 mm the
+# bound sets the pace (the 3D dam break to 0.5 s: 9.1 / 5.8 / 4.7 s wall at 1 / 2 / 2.5 ms), and
+# fluid at rest is held by TARGET_ITERATIONS (below). 2.5 ms was not taken: on the coarse 3D
+# obstacle course of tests/test_solvers.py (dx = 3 cm) DFSPH's last-resort clamp then acts (10
+# times in 164 steps; never up to 2 ms). muller2003 declares its own (solvers/muller2003.py).
 
 # The iterative solvers' guard: a particle compressed by more than this means the pressure solve
 # no longer holds the fluid. Measured (2D): a drop's impact peaks at 9-14 % (dx = 8 mm, DFSPH);
