@@ -60,8 +60,8 @@ class Param:
         return ALL_SOLVERS in self.solvers or solver in self.solvers
 
     def default_for(self, dim: int, solver: str | None = None) -> Any:
-        """The default in ``dim`` dimensions for ``solver`` (None: the declared default)."""
-        value = _defaults_of(solver).get(self.name, self.default) if solver else self.default
+        """The default in ``dim`` dimensions for ``solver`` (None or unknown: the declared default)."""
+        value = _defaults_of(solver).get(self.name, self.default)
         if self.kind == "vector":
             d = tuple(float(c) for c in value)
             # Declared in 3D (y up); 2D drops z.
@@ -71,8 +71,8 @@ class Param:
     def solver_defaults(self) -> list[tuple[str, Any]]:
         """(solver, default) for every solver whose default differs from the declared one."""
         from . import solvers  # noqa: PLC0415  (import cycle: solvers import params)
-        return [(s, _defaults_of(s)[self.name]) for s in solvers.names()
-                if _defaults_of(s).get(self.name, self.default) != self.default]
+        own = {s: _defaults_of(s).get(self.name, self.default) for s in solvers.names()}
+        return [(s, value) for s, value in own.items() if value != self.default]
 
     def validate(self, value: Any, dim: int) -> Any:
         """Return the value converted to its canonical type, or raise ParameterError."""
@@ -202,8 +202,8 @@ def declare(*decls: Param) -> None:
         _BY_NAME[p.name] = p
 
 
-def _defaults_of(solver: str) -> dict[str, Any]:
-    """The solver class's own defaults (``Solver.parameter_defaults``); {} for an unknown name."""
+def _defaults_of(solver: str | None) -> dict[str, Any]:
+    """The solver class's own defaults (``Solver.parameter_defaults``); {} for None or an unknown name."""
     from . import solvers  # noqa: PLC0415  (import cycle: solvers import params)
     try:
         return solvers.get(solver).parameter_defaults
