@@ -19,7 +19,7 @@ import sphfluid
 from sphfluid import parallel
 from sphfluid import params as P
 from sphfluid import solvers
-from sphfluid.boundary.akinci2012 import make_boundary
+from sphfluid.boundary.akinci2012 import boundary_sums_range, make_boundary
 from sphfluid.boundary.geometry import Geometry
 from sphfluid.neighbors import brute_force_neighbors
 from sphfluid.physics.kernels_cubic import CUBIC, WENDLAND, SplineKernel, cohesion_moment
@@ -161,6 +161,44 @@ def test_acute_polygon_corners_have_boundary_particles_in_their_tips():
         # the bisector point 0.5 dx from the vertex; without it the nearest was 2.06 dx (30 deg), 1.63 dx (60 deg)
         assert d.min() <= 0.5 * dx + 1e-12, (angle, d.min() / dx)
         assert np.all(b.volume[d < 2 * dx] > 0)
+
+
+@pytest.mark.parametrize("dim", (2, 3))
+def test_boundary_candidate_lists_hold_every_neighbour_of_any_position(dim):
+    """The static candidate lists of the h/2 cells (akinci2012.fine_candidates), and the coarse search
+    that replaces them in cells deep inside a solid: at random positions anywhere in the box, inside the
+    obstacles and a little outside the walls included, the boundary pass finds exactly the boundary
+    particles closer than h (brute force), in both kinds of cell."""
+    dx = 0.02
+    h = 2 * dx
+    g = Geometry(np.zeros(dim), np.ones(dim))
+    g.add_box([0.3] * dim, [0.5] * dim)
+    g.add_sphere([0.7] * dim, 0.12)
+    if dim == 2:
+        g.add_polygon([[0.1, 0.6], [0.3, 0.6], [0.2, 0.85]])
+    b = make_boundary(g, dx, h, CUBIC)
+    kern = SplineKernel.make(CUBIC, dim, h)
+    rng = np.random.default_rng(11)
+    x = np.ascontiguousarray(np.vstack([rng.uniform(-1.5 * dx, 1.0 + 1.5 * dx, size=(3000, dim)),
+                                        rng.uniform(0.3, 0.5, size=(1000, dim))]))  # + inside the box
+    n = x.shape[0]
+    cap = 64 * n
+    rec_idx, rec_w, rec_g = np.zeros(cap, dtype=np.int32), np.zeros(cap), np.zeros((cap, dim))
+    sw, gb, bvisc, badh = np.zeros(n), np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3))
+    bcount = np.zeros(n, dtype=np.int32)
+    written = boundary_sums_range(x, *b.args(), h, CUBIC, kern.w_norm, 0.0, b.max_candidates, rec_idx, rec_w,
+                                  rec_g, cap, sw, gb, bvisc, badh, bcount, 0, 0, n)
+    assert written == bcount.sum() <= cap
+    cell = np.clip(((x - b.origin[:dim]) * b.fine_inv).astype(np.int64), 0, b.fine_dims[:dim] - 1)
+    fc = cell[:, 0] + cell[:, 1] * b.fine_dims[0] + (cell[:, 2] * b.fine_dims[0] * b.fine_dims[1] if dim == 3 else 0)
+    coarse = b.fine_coarse[fc] == 1
+    assert 50 < coarse.sum() < n - 50  # both kinds of cell are tested
+    start = np.concatenate([[0], np.cumsum(bcount)])
+    for i in range(n):
+        r = np.linalg.norm(x[i] - b.x, axis=1)
+        expect = np.flatnonzero(r < h)
+        assert sorted(rec_idx[start[i]:start[i + 1]]) == sorted(expect), (i, bool(coarse[i]))
+        np.testing.assert_allclose(sw[i], np.sum(b.volume[expect] * kern.W(r[expect])), rtol=1e-9, atol=1e-12)
 
 
 @pytest.mark.parametrize("dim", (2, 3))

@@ -19,7 +19,7 @@ walls as lattice layers outside the box; convex polytopes face by face, layer by
 each face clipped by the others; spheres/circles as concentric shells; the first layer
 half a spacing below the surface, so that walls continue the fluid lattice), the
 volumes, a static uniform grid over the boundary particles built once, the fluid's view
-of the boundary (:func:`boundary_sums`, Numba-inlined into the solvers' density pass),
+of the boundary (:func:`boundary_sums_range`, a pass before the solvers' density pass),
 and the per-step fluid-boundary pair lists (:func:`boundary_pairs`).
 
 Pressure at the boundary. [AIA12] eq. (10) lets a boundary neighbour push with the fluid
@@ -113,6 +113,15 @@ class BoundaryParticles:
     # (:meth:`BoundaryPairs.project`): the face normal of the domain wall it lies under, or 0 (radial)
     # at the box's edges and corners (outside two or more faces) and for obstacles
     push_normal: np.ndarray | None = None
+    # static candidate lists on a grid twice as fine as the one above (:func:`fine_candidates`): the
+    # boundary particles within h of each fine cell, fine_start (n_fine + 1,) into fine_idx; a cell
+    # with fine_coarse = 1 has no list (deep inside a solid, where no fluid particle should be) and is
+    # searched on the grid above. Unset: every cell searches the grid (one fallback cell).
+    fine_inv: float = 0.0
+    fine_dims: np.ndarray | None = None
+    fine_start: np.ndarray | None = None
+    fine_idx: np.ndarray | None = None
+    fine_coarse: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -124,17 +133,18 @@ class BoundaryParticles:
     @property
     def max_candidates(self) -> int:
         """The most boundary particles the 3^dim cells around a point can hold (the scratch size of
-        :func:`boundary_sums`): 3^dim times the fullest cell."""
+        :func:`boundary_sums_range`): 3^dim times the fullest cell."""
         if getattr(self, "_max_candidates", None) is None:
             full = int(np.diff(self.cell_start).max()) if self.cell_start.shape[0] > 1 else 0
             dim = self.x.shape[1]
-            self._max_candidates = max(1, 3 ** dim * full)
+            longest = int(np.diff(self.fine_start).max()) if self.fine_start is not None else 0
+            self._max_candidates = max(1, 3 ** dim * full, longest)
         return self._max_candidates
 
     @property
     def near(self) -> np.ndarray:
         """(n_cells,) uint8: 1 where the 3^dim cells around a cell hold a boundary particle. A fluid
-        particle whose cell is 0 here has no boundary neighbour, and :func:`boundary_sums` returns
+        particle whose cell is 0 here has no boundary neighbour, and :func:`boundary_sums_range` returns
         after one load instead of scanning 3^(dim-1) empty rows (most of a dam break's particles:
         at t = 0.4 s of the bench scene 43 000 of 64 000 skip the scan)."""
         if getattr(self, "_near", None) is None:
@@ -151,9 +161,15 @@ class BoundaryParticles:
         return self._near
 
     def args(self):
-        """The arrays the Numba passes take, in :func:`boundary_sums`' order."""
+        """The arrays the Numba passes take, in :func:`boundary_sums_range`' order."""
+        if self.fine_start is None:  # no lists: one fallback cell that every position clamps to
+            self.fine_dims = np.ones(3, dtype=np.int64)
+            self.fine_start = np.zeros(2, dtype=np.int64)
+            self.fine_idx = np.zeros(0, dtype=np.int32)
+            self.fine_coarse = np.ones(1, dtype=np.uint8)
         return (self.x, self.volume, self.normal, self.depth, self.origin, self.inv_cell, self.dims, self.strides,
-                self.cell_start, self.near)
+                self.cell_start, self.near, self.fine_inv, self.fine_dims, self.fine_start, self.fine_idx,
+                self.fine_coarse)
 
 
 # --- sampling ------------------------------------------------------------------------------
@@ -538,7 +554,89 @@ def make_boundary(geometry, dx: float, h: float, kind: int, periodic=None) -> Bo
         kern = SplineKernel.make(kind, dim, h)
         parallel.run(_self_density_range, b.n, b.x, b.volume, b.origin, b.inv_cell, b.dims, b.strides, b.cell_start,
                      h, kind, kern.w_norm, b.self_density)
+        fine_candidates(b, geometry.signed_distance, dx)
     return b
+
+
+FINE_CELLS_MAX = 1 << 26  # above this many fine cells (a 512 MiB start array) the grid above is searched
+
+
+def fine_candidates(b: BoundaryParticles, signed_distance, dx: float) -> None:
+    """Static candidate lists for :func:`boundary_sums_range`: for each cell of a grid of edge h/2 aligned with
+    the boundary's own (cell h), the boundary particles within h of any point of the cell.
+
+    Searching the 3^dim cells of edge h around a fluid particle tests 16 candidates per boundary
+    neighbour it finds next to a wall (the bench's 3D dam break at t = 0.8 s: 2.9 million candidates
+    for 180 000 pairs): the wall is a slab two layers deep, and those cells cover a 3h x 3h patch of
+    it where the kernel reaches a disc of radius < h. A list per h/2 cell holds only what can be in
+    reach from that cell. A cell whose centre lies deeper inside a solid than its half diagonal plus
+    dx/2 (``signed_distance``, geometry.Geometry) holds no fluid particle, and gets no list: a particle
+    there (nothing keeps one out but the last-resort clamp) is searched on the coarse grid, so every
+    position finds all its neighbours. Every list is a subset of that search's candidates, so the
+    scratch sized by :attr:`BoundaryParticles.max_candidates` holds it."""
+    dim = b.x.shape[1]
+    dims = np.ones(3, dtype=np.int64)
+    dims[:dim] = 2 * b.dims[:dim]
+    n_cells = int(np.prod(dims))
+    if n_cells > FINE_CELLS_MAX:
+        return
+    cell = 0.5 / b.inv_cell
+    axes = [b.origin[d] + (np.arange(dims[d]) + 0.5) * cell for d in range(dim)]
+    centres = np.stack(np.meshgrid(*axes[::-1], indexing="ij")[::-1], axis=-1).reshape(-1, dim)  # x fastest
+    sd = signed_distance(centres)
+    coarse = (sd < -(0.5 * math.sqrt(dim) * cell + 0.5 * dx)).astype(np.uint8)
+    strides = np.array([1, dims[0], dims[0] * dims[1]], dtype=np.int64)
+    start = np.zeros(n_cells + 1, dtype=np.int64)
+    _fine_lists(b.x, b.origin, 2.0 * b.inv_cell, dims, strides, coarse, b.h, start, np.zeros(0, dtype=np.int32), True)
+    np.cumsum(start, out=start)
+    idx = np.empty(int(start[-1]), dtype=np.int32)
+    _fine_lists(b.x, b.origin, 2.0 * b.inv_cell, dims, strides, coarse, b.h, start, idx, False)
+    b.fine_inv = 2.0 * b.inv_cell
+    b.fine_dims = dims
+    b.fine_start = start
+    b.fine_idx = idx
+    b.fine_coarse = coarse
+    b._max_candidates = None
+
+
+@nb.njit(cache=True)
+def _fine_lists(bx, origin, inv, dims, strides, coarse, h, start, idx, count):
+    """count: start[c + 1] = the number of boundary particles within h of cell c; else fill idx from
+    the prefix sums in start (each list in boundary order), leaving start as it was."""
+    nb_, dim = bx.shape
+    cell = 1.0 / inv
+    reach = h * h * (1.0 + 1e-6)  # generous: a fluid particle's own r^2 < h^2 test decides
+    fill = start[:-1].copy() if not count else start[:1].copy()
+    lo = np.zeros(3, dtype=np.int64)
+    hi = np.zeros(3, dtype=np.int64)
+    for b in range(nb_):
+        for d in range(3):
+            if d < dim:
+                lo[d] = min(max(int((bx[b, d] - h - origin[d]) * inv), 0), dims[d] - 1)
+                hi[d] = min(max(int((bx[b, d] + h - origin[d]) * inv), 0), dims[d] - 1)
+            else:
+                lo[d] = 0
+                hi[d] = 0
+        for kz in range(lo[2], hi[2] + 1):
+            for ky in range(lo[1], hi[1] + 1):
+                for kx in range(lo[0], hi[0] + 1):
+                    c = kx + ky * strides[1] + kz * strides[2]
+                    if coarse[c]:
+                        continue
+                    # squared distance from the particle to the cell's box
+                    r2 = 0.0
+                    for d in range(dim):
+                        k = kx if d == 0 else (ky if d == 1 else kz)
+                        e = origin[d] + k * cell
+                        g = max(e - bx[b, d], bx[b, d] - (e + cell), 0.0)
+                        r2 += g * g
+                    if r2 >= reach:
+                        continue
+                    if count:
+                        start[c + 1] += 1
+                    else:
+                        idx[fill[c]] = b
+                        fill[c] += 1
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
@@ -579,53 +677,60 @@ def _grid_density(x0, x1, x2, dim, bx, bvol, origin, inv_cell, dims, strides, ce
 
 # --- the fluid's view of the boundary: one inlined loop over the static grid -------------------
 
-@nb.njit(inline="always", fastmath=True, cache=True)
-def boundary_sums(x0, x1, x2, dim, bx, bvol, bnormal, bdepth, origin, inv_cell, dims, strides, cell_start, near, h,
-                  kind, kw, c_adh, cand, rec_idx, rec_w, rec_g, pos, end):
-    """Sums over the boundary neighbours b of a fluid particle at (x0, x1, x2), and its pair records.
+@nb.njit(nogil=True, fastmath=True, cache=True, error_model="numpy")
+def boundary_sums_range(x, bx, bvol, bnormal, bdepth, origin, inv_cell, dims, strides, cell_start, near, fine_inv,
+                        fine_dims, fine_start, fine_idx, fine_coarse, h, kind, kw, c_adh, max_cand, rec_idx, rec_w,
+                        rec_g, cap, sw_out, gb, bvisc, badh, bcount, k, start, stop):
+    """Sums over the boundary neighbours b of the fluid particles i in [start, stop), and their pair records:
 
-    Returns (count, sum V_b W_ib, sum V_b grad W_ib (3 comps),
-             sum beta_ib V_b (x_ib . grad W_ib) / (r^2 + 0.01 h^2)  [the viscous wall term],
-             sum V_b A(r) x_ib / r (3 comps)                [adhesion, only if c_adh > 0],
-             the next record position).
-    Multiply the volume sums by rho0 to get the psi-weighted sums of [AIA12].
+    sw_out_i = sum_b V_b W_ib, gb_i = sum_b V_b grad W_ib,
+    bvisc_i = sum_b beta_ib V_b (x_ib . grad W_ib) / (r^2 + 0.01 h^2)  [the viscous wall term],
+    badh_i = sum_b V_b A(r) x_ib / r  [adhesion, only if c_adh > 0], bcount_i = the number of them.
+    Multiply the volume sums by rho0 to get the psi-weighted sums of [AIA12]. Returns the records
+    written (more than ``cap``: the region overflowed; nothing is lost but a rerun, BoundaryPairs.grow).
 
-    Records: pair q = pos, pos + 1, ... (while below ``end``) gets the boundary index rec_idx[q],
-    W_ib in rec_w[q] and V_b grad W_ib in rec_g[q] (BoundaryPairs.take), so the pairs need no
-    second search. ``cand`` is scratch for the candidates (BoundaryParticles.max_candidates):
-    they are first compacted without a branch (the r < h test is taken at random), then the
-    accepted ones evaluated, as in neighbors._build_lists.
+    Records: this range's region is rec_*[k cap : (k + 1) cap], pairs in particle order; each gets the
+    boundary index rec_idx, W_ib in rec_w and V_b grad W_ib in rec_g (BoundaryPairs.take), so the pairs
+    need no second search. The candidates (the static list of the particle's h/2 cell, fine_candidates,
+    or the 3^dim cells of the boundary's grid where it has none) are first compacted without a branch
+    (the r < h test is taken at random), then the accepted ones evaluated, as in neighbors._build_lists.
+
+    A pass of its own, not a helper inlined into the density pass's particle loop: Numba binds an
+    inlined function's array arguments to new references, and here (a function with loops and several
+    exits) its reference-count pruning left an NRT_incref/NRT_decref pair per array and particle,
+    atomic operations on counters the two threads share (measured: 6.2 ms a call on one thread for the
+    bench's 64 000 particles when every one of them returned before reading a boundary particle).
 
     No-slip walls as Morris, Fox & Zhu 1997 (sec. 3.3): the boundary particle takes the
     velocity -(d_b / d_i) v_i that makes the velocity vanish *on the wall*, d_b its depth
     under the surface and d_i the fluid particle's distance above it, so the relative
     velocity in the viscous term is beta v_i, beta = min(1.5, 1 + d_b / d_i).
     """
-    sw = 0.0
-    g0 = 0.0
-    g1 = 0.0
-    g2 = 0.0
-    sv = 0.0
-    a0 = 0.0
-    a1 = 0.0
-    a2 = 0.0
-    eps2 = VISC_EPS * h * h
-    cx = min(max(int((x0 - origin[0]) * inv_cell), 1), dims[0] - 2)
-    cy = min(max(int((x1 - origin[1]) * inv_cell), 1), dims[1] - 2)
-    cz = min(max(int((x2 - origin[2]) * inv_cell), 1), dims[2] - 2) if dim == 3 else 0
-    if near[cx + cy * strides[1] + cz * strides[2]] == 0:  # no boundary particle in reach (BoundaryParticles.near)
-        return 0, sw, g0, g1, g2, sv, a0, a1, a2, pos
-    z0 = -1 if dim == 3 else 0
-    z1 = 2 if dim == 3 else 1
-    h2 = h * h
+    dim = x.shape[1]
     ud = U(dim)
-    bxf = bx.reshape(bx.size)  # unsigned indices into a flat view (sphfluid/indexing.py)
-    last = cand.shape[0] - 1
-    m = 0
-    for dz in range(z0, z1):
-        for dy in range(-1, 2):
-            c = cx + (cy + dy) * strides[1] + (cz + dz) * strides[2]
-            for t in range(U(cell_start[c - 1]), U(cell_start[c + 2])):
+    xf = x.reshape(x.size)
+    bxf = bx.reshape(bx.size)  # unsigned indices into flat views (sphfluid/indexing.py)
+    eps2 = VISC_EPS * h * h
+    h2 = h * h
+    cand = np.empty(max_cand, dtype=np.int64)  # this thread's scratch for the candidates
+    last = max_cand - 1
+    pos = k * cap
+    end = pos + cap
+    first = pos
+    for i in range(start, stop):
+        ui = ud * U(i)
+        x0 = xf[ui]
+        x1 = xf[ui + U(1)]
+        x2 = xf[ui + U(2)] if dim == 3 else 0.0
+        m = 0
+        # the static candidate list of the particle's h/2 cell (fine_candidates)
+        fx = min(max(int((x0 - origin[0]) * fine_inv), 0), fine_dims[0] - 1)
+        fy = min(max(int((x1 - origin[1]) * fine_inv), 0), fine_dims[1] - 1)
+        fz = min(max(int((x2 - origin[2]) * fine_inv), 0), fine_dims[2] - 1) if dim == 3 else 0
+        fc = fx + (fy + fz * fine_dims[1]) * fine_dims[0]
+        if fine_coarse[fc] == 0:
+            for q in range(U(fine_start[fc]), U(fine_start[fc + 1])):
+                t = U(fine_idx[q])
                 u = ud * t
                 d0 = x0 - bxf[u]
                 d1 = x1 - bxf[u + U(1)]
@@ -635,49 +740,89 @@ def boundary_sums(x0, x1, x2, dim, bx, bvol, bnormal, bdepth, origin, inv_cell, 
                     r2 += d2 * d2
                 cand[min(m, last)] = t
                 m += r2 < h2
-    m = min(m, last + 1)  # cand holds every candidate of the 3^dim cells: never truncated
-    for a in range(m):
-        t = U(cand[a])
-        u = ud * t
-        d0 = x0 - bxf[u]
-        d1 = x1 - bxf[u + U(1)]
-        r2 = d0 * d0 + d1 * d1
-        d2 = 0.0
-        if dim == 3:
-            d2 = x2 - bxf[u + U(2)]
-            r2 += d2 * d2
-        r = math.sqrt(r2)
-        vb = bvol[t]
-        w = kernel_w(r, h, kind, kw)
-        sw += vb * w
-        r2e = r2 + eps2
-        dd = 1.0 / (r * r2e + TINY)  # 1 / r and 1 / (r^2 + eta^2) from one division (kernels_cubic.py)
-        f = vb * kernel_f_inv(r, dd * r2e, h, kind, kw)
-        e0 = f * d0
-        e1 = f * d1
-        e2 = f * d2
-        g0 += e0
-        g1 += e1
-        g2 += e2
-        if pos < end:
-            rec_idx[pos] = t
-            rec_w[pos] = w
-            rec_g[pos, 0] = e0
-            rec_g[pos, 1] = e1
+        else:  # no list (inside a solid, or none built): the 3^dim cells of the boundary's own grid
+            cx = min(max(int((x0 - origin[0]) * inv_cell), 1), dims[0] - 2)
+            cy = min(max(int((x1 - origin[1]) * inv_cell), 1), dims[1] - 2)
+            cz = min(max(int((x2 - origin[2]) * inv_cell), 1), dims[2] - 2) if dim == 3 else 0
+            z0 = -1 if dim == 3 else 0
+            z1 = 2 if dim == 3 else 1
+            if near[cx + cy * strides[1] + cz * strides[2]] == 0:  # no boundary particle in reach
+                z1 = z0
+            for dz in range(z0, z1):
+                for dy in range(-1, 2):
+                    c = cx + (cy + dy) * strides[1] + (cz + dz) * strides[2]
+                    for t in range(U(cell_start[c - 1]), U(cell_start[c + 2])):
+                        u = ud * t
+                        d0 = x0 - bxf[u]
+                        d1 = x1 - bxf[u + U(1)]
+                        r2 = d0 * d0 + d1 * d1
+                        if dim == 3:
+                            d2 = x2 - bxf[u + U(2)]
+                            r2 += d2 * d2
+                        cand[min(m, last)] = t
+                        m += r2 < h2
+        m = min(m, last + 1)  # cand holds every candidate: never truncated
+        sw = 0.0
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
+        sv = 0.0
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        for a in range(m):
+            t = U(cand[a])
+            u = ud * t
+            d0 = x0 - bxf[u]
+            d1 = x1 - bxf[u + U(1)]
+            r2 = d0 * d0 + d1 * d1
+            d2 = 0.0
             if dim == 3:
-                rec_g[pos, 2] = e2
-        pos += 1
-        di = d0 * bnormal[t, 0] + d1 * bnormal[t, 1] + d2 * bnormal[t, 2] - bdepth[t]
-        beta = MORRIS_BETA_MAX
-        if di > 0.0 and 1.0 + bdepth[t] / di < beta:
-            beta = 1.0 + bdepth[t] / di
-        sv += beta * f * r2 * (dd * r)
-        if c_adh > 0.0 and r > 0.0:
-            s = vb * adhesion_w(r, h, c_adh) / r
-            a0 += s * d0
-            a1 += s * d1
-            a2 += s * d2
-    return m, sw, g0, g1, g2, sv, a0, a1, a2, pos
+                d2 = x2 - bxf[u + U(2)]
+                r2 += d2 * d2
+            r = math.sqrt(r2)
+            vb = bvol[t]
+            w = kernel_w(r, h, kind, kw)
+            sw += vb * w
+            r2e = r2 + eps2
+            dd = 1.0 / (r * r2e + TINY)  # 1 / r and 1 / (r^2 + eta^2) from one division (kernels_cubic.py)
+            f = vb * kernel_f_inv(r, dd * r2e, h, kind, kw)
+            e0 = f * d0
+            e1 = f * d1
+            e2 = f * d2
+            g0 += e0
+            g1 += e1
+            g2 += e2
+            if pos < end:
+                rec_idx[pos] = t
+                rec_w[pos] = w
+                rec_g[pos, 0] = e0
+                rec_g[pos, 1] = e1
+                if dim == 3:
+                    rec_g[pos, 2] = e2
+            pos += 1
+            di = d0 * bnormal[t, 0] + d1 * bnormal[t, 1] + d2 * bnormal[t, 2] - bdepth[t]
+            beta = MORRIS_BETA_MAX
+            if di > 0.0 and 1.0 + bdepth[t] / di < beta:
+                beta = 1.0 + bdepth[t] / di
+            sv += beta * f * r2 * (dd * r)
+            if c_adh > 0.0 and r > 0.0:
+                s = vb * adhesion_w(r, h, c_adh) / r
+                a0 += s * d0
+                a1 += s * d1
+                a2 += s * d2
+        sw_out[i] = sw
+        gb[i, 0] = g0
+        gb[i, 1] = g1
+        if dim == 3:
+            gb[i, 2] = g2
+        bvisc[i] = sv
+        bcount[i] = m
+        badh[i, 0] = a0
+        badh[i, 1] = a1
+        if dim == 3:
+            badh[i, 2] = a2
+    return pos - first
 
 
 # --- per-step fluid-boundary pairs, both ways ------------------------------------------------------
@@ -803,7 +948,7 @@ class BoundaryPairs:
         return int(self.fb_start[-1])
 
     def records(self, parts: int, dim: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-        """Scratch for the density pass to record this step's pairs in (:func:`boundary_sums`): ``parts``
+        """Scratch for the density pass to record this step's pairs in (:func:`boundary_sums_range`): ``parts``
         regions of ``cap`` records, one per range of ``parallel.run_indexed``. Returns
         (rec_idx, rec_w, rec_g, cap); :meth:`grow` after an overflow, :meth:`take` after the pass."""
         cap = self.region_cap

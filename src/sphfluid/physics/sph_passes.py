@@ -28,7 +28,7 @@ import numba as nb
 import numpy as np
 
 from .. import parallel
-from ..boundary.akinci2012 import VISC_EPS, boundary_sums
+from ..boundary.akinci2012 import VISC_EPS, boundary_sums_range
 from ..indexing import DIM_TAGS, U
 from .collide import SAFE_FASTMATH, collide_one, count_non_finite
 from .kernels_cubic import TINY, cohesion_w, kernel_f_inv, kernel_w
@@ -75,7 +75,7 @@ def gather_neighbours(nc, row, nbrf, xf, vf, mass, rho, dim, xi0, xi1, xi2, vi0,
 # --- density, boundary sums, DFSPH factor ---------------------------------------------------
 
 def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, pairs, c_adh, rho, gb, bvisc, badh,
-                 bcount, ncount, alpha=None, pair_start=None, pidx=None, pf=None, den_min=0.0, pv=None):
+                 bcount, ncount, alpha=None, pair_start=None, pidx=None, pf=None, den_min=0.0, pv=None, bsw=None):
     """Fill rho, gb, bvisc, badh, bcount (boundary neighbours), ncount (all neighbours), and
     with ``alpha`` the DFSPH factor and the pair cache: pair p = pair_start[i] + t of particle
     i has neighbour pidx[p] and pf[p] = V_j grad W_ij (float32, (P, dim)). The iterations are
@@ -87,7 +87,9 @@ def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, 
     viscous weight of the pair in [MFZ97] eq. (8), which :func:`nonpressure_pass` can read
     instead of the positions while they are unchanged.
 
-    The boundary search also records the step's fluid-boundary pairs into ``pairs``
+    The boundary sums come first, from their own pass (boundary/akinci2012.py
+    ``boundary_sums_range``, which says why it is not inlined here; ``bsw``: scratch for
+    sum_b V_b W_ib), which also records the step's fluid-boundary pairs into ``pairs``
     (BoundaryPairs.take): each thread's range into a region of its own, concatenated after."""
     want = alpha is not None
     if not want:
@@ -97,23 +99,25 @@ def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, 
         pf = np.zeros((1, x.shape[1]), dtype=np.float32)
     if pv is None:
         pv = np.zeros(1, dtype=np.float32)
+    if bsw is None or bsw.shape[0] != x.shape[0]:
+        bsw = np.empty(x.shape[0])
     while True:
         rec_idx, rec_w, rec_g, cap = pairs.records(parallel.threads(), x.shape[1])
-        written = parallel.run_indexed(
-            _density_range, x.shape[0], x, mass, nbr, nbr_count, period, kern.h, kern.kind, kern.w_norm,
-            rest_density, *boundary.args(), c_adh, want, den_min, pair_start, pidx, pf, pv, rho, gb, bvisc, badh,
-            bcount, ncount, alpha, DIM_TAGS[x.shape[1]], boundary.max_candidates,
-            rec_idx, rec_w, rec_g, cap)
+        written = parallel.run_indexed(boundary_sums_range, x.shape[0], x, *boundary.args(), kern.h, kern.kind,
+                                       kern.w_norm, c_adh, boundary.max_candidates, rec_idx, rec_w, rec_g, cap, bsw,
+                                       gb, bvisc, badh, bcount)
         if max(written) <= cap:
             break
         pairs.grow(written)  # more boundary pairs than the regions hold: once, then they fit
+    parallel.run(_density_range, x.shape[0], x, mass, nbr, nbr_count, period, kern.h, kern.kind, kern.w_norm,
+                 rest_density, want, den_min, pair_start, pidx, pf, pv, rho, bsw, gb, bcount, ncount, alpha,
+                 DIM_TAGS[x.shape[1]])
     pairs.take(bcount, written, boundary)
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True, error_model="numpy")
-def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, bx, bvol, bnormal, bdepth, borigin, binv,
-                   bdims, bstrides, bstart, bnear, c_adh, want, den_min, pair_start, pidx, pf, pv, rho, gb, bvisc, badh,
-                   bcount, ncount, alpha, dim_tag, max_cand, rec_idx, rec_w, rec_g, cap, k, start, stop):
+def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, want, den_min, pair_start, pidx, pf, pv, rho,
+                   bsw, gb, bcount, ncount, alpha, dim_tag, start, stop):
     dim = dim_tag.ndim  # a compile-time constant (sphfluid/indexing.py)
     ud = U(dim)
     xf = x.reshape(x.size)  # flat views, unsigned indices (sphfluid/indexing.py)
@@ -127,14 +131,10 @@ def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, bx, bvol,
     p2 = period[2]
     w0 = kernel_w(0.0, h, kind, kw)
     inv_rho0 = 1.0 / rho0
-    cand = np.empty(max_cand, dtype=np.int64)  # this thread's scratch for the boundary candidates
     bd0 = np.empty(nbr.shape[1])  # this thread's scratch for the neighbours' offsets and masses
     bd1 = np.empty(nbr.shape[1])
     bd2 = np.zeros(nbr.shape[1])
     bm = np.empty(nbr.shape[1])
-    base_rec = k * cap  # this range's region of the boundary-pair records
-    pos = base_rec
-    end = base_rec + cap
     for i in range(start, stop):
         xi0 = x[i, 0]
         xi1 = x[i, 1]
@@ -201,33 +201,20 @@ def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, bx, bvol,
                 d1 = bd1[t]
                 d2 = bd2[t] if dim == 3 else 0.0
                 s += bm[t] * kernel_w(math.sqrt(d0 * d0 + d1 * d1 + d2 * d2), h, kind, kw)
-        cnt, sw, b0, b1, b2, sv, a0, a1, a2, pos = boundary_sums(xi0, xi1, xi2, dim, bx, bvol, bnormal, bdepth,
-                                                                 borigin, binv, bdims, bstrides, bstart, bnear, h,
-                                                                 kind, kw, c_adh, cand, rec_idx, rec_w, rec_g, pos,
-                                                                 end)
-        rho[i] = s + rho0 * sw
-        gb[i, 0] = b0
-        gb[i, 1] = b1
-        if dim == 3:
-            gb[i, 2] = b2
-        bvisc[i] = sv
-        bcount[i] = cnt
-        badh[i, 0] = a0
-        badh[i, 1] = a1
-        if dim == 3:
-            badh[i, 2] = a2
-        ncount[i] = nbr_count[i] + cnt
+        rho[i] = s + rho0 * bsw[i]
+        ncount[i] = nbr_count[i] + bcount[i]
         if want:
             # alpha_i of eq. (11) [BK17] in rest volumes V_j = m_j / rho0 (rho_i ~ rho0):
             # 1 / (|sum_j V_j grad W_ij + sum_b V_b grad W_ib|^2 + sum_j |V_j grad W_ij|^2)
-            t0 = sg0 + b0
-            t1 = sg1 + b1
-            t2 = sg2 + b2
+            t0 = sg0 + gb[i, 0]
+            t1 = sg1 + gb[i, 1]
+            t2 = sg2 + (gb[i, 2] if dim == 3 else 0.0)
             den = t0 * t0 + t1 * t1 + t2 * t2 + s2
             # floor: a particle whose only neighbours sit at the edge of the support would get an
             # unbounded factor from vanishing gradients (den_min: 1/10 of a full lattice's sum)
             alpha[i] = 1.0 / max(den, den_min)
-    return pos - base_rec  # records written (more than cap: the region overflowed, nothing is lost but time)
+
+
 
 
 @nb.njit(inline="always", fastmath=True, cache=True)
