@@ -582,9 +582,15 @@ def fine_candidates(b: BoundaryParticles, signed_distance, dx: float) -> None:
         return
     cell = 0.5 / b.inv_cell
     axes = [b.origin[d] + (np.arange(dims[d]) + 0.5) * cell for d in range(dim)]
-    centres = np.stack(np.meshgrid(*axes[::-1], indexing="ij")[::-1], axis=-1).reshape(-1, dim)  # x fastest
-    sd = signed_distance(centres)
-    coarse = (sd < -(0.5 * math.sqrt(dim) * cell + 0.5 * dx)).astype(np.uint8)
+    deep = -(0.5 * math.sqrt(dim) * cell + 0.5 * dx)
+    coarse = np.empty(n_cells, dtype=np.uint8)
+    plane = int(dims[0] * dims[1])
+    step = max(1, (1 << 20) // plane)  # planes of cells (z, or the one plane in 2D) a million cells at a time
+    for z0 in range(0, int(dims[2]), step):
+        zs = axes[2][z0:z0 + step] if dim == 3 else None
+        grids = np.meshgrid(*([zs] if dim == 3 else []), axes[1], axes[0], indexing="ij")[::-1]
+        centres = np.stack(grids, axis=-1).reshape(-1, dim)  # x fastest
+        coarse[z0 * plane:z0 * plane + centres.shape[0]] = signed_distance(centres) < deep
     strides = np.array([1, dims[0], dims[0] * dims[1]], dtype=np.int64)
     start = np.zeros(n_cells + 1, dtype=np.int64)
     _fine_lists(b.x, b.origin, 2.0 * b.inv_cell, dims, strides, coarse, b.h, start, np.zeros(0, dtype=np.int32), True)
