@@ -747,6 +747,8 @@ def boundary_sums_range(x, bx, bvol, bnormal, bdepth, origin, inv_cell, dims, st
                 cand[min(m, last)] = t
                 m += r2 < h2
         else:  # no list (inside a solid, or none built): the 3^dim cells of the boundary's own grid
+            # (the same compaction as above, written out again: as an inlined helper taking bxf and
+            # cand the list path took 13.6 instead of 6.8-7.3 ms on one thread, the bench at t = 0.8 s)
             cx = min(max(int((x0 - origin[0]) * inv_cell), 1), dims[0] - 2)
             cy = min(max(int((x1 - origin[1]) * inv_cell), 1), dims[1] - 2)
             cz = min(max(int((x2 - origin[2]) * inv_cell), 1), dims[2] - 2) if dim == 3 else 0
