@@ -178,10 +178,24 @@ def test_the_density_guard_stops_dfsph_with_the_last_good_state(monkeypatch):
 
     monkeypatch.setattr(pressure_base, "DENSITY_COLLAPSE", 0.002)
     sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=0.02)
-    exc, before = run_until_unstable(sim)
+    # the boundary particles' warm start lives in the solver, in buffers the step must not write into
+    # before it is committed (DFSPH._solve): after the stop it is the last good step's too
+    for _ in range(MAX_STEPS):
+        before = sim.state.by_id()
+        carried = {k: v.copy() for k, v in sim.solver.carried_state().items()}
+        try:
+            sim.step()
+        except sphfluid.UnstableSimulation as e:
+            exc = e
+            break
+    else:
+        pytest.fail("the guard did not trip")
     assert "compressed" in str(exc) and "time_step" in str(exc)
     np.testing.assert_array_equal(sim.state.by_id().v, before.v)
     assert sim.last_stats is None or sim.last_stats.density_error_max <= 0.002
+    assert sim.state.step > 0 and {"kappa_b", "kappa_bv"} <= set(carried) and carried["kappa_b"].any()
+    for k, v in sim.solver.carried_state().items():
+        np.testing.assert_array_equal(v, carried[k], err_msg=k)
 
 
 def test_dfsph_holds_a_pool_at_rest_whatever_the_time_step():

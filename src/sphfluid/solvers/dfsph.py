@@ -174,10 +174,12 @@ def _bnd_alpha_range(active, bf_start, bf_fluid, bg, mass, inv_rho0, bvol, den_m
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
 def _bnd_measure_range(active, divergence, v, bf_start, bf_fluid, bg, mass, inv_rho0, bvol, rho_b, alpha_b, clamp,
-                       dt, err, k, start, stop):
+                       dt, err, k, accumulate, kappa, start, stop):
     """The boundary particles' constraints: D rho_b / D t = sum_f V_f v_f . G_fb (the boundary is at rest;
     bg holds the solve's V_b G_fb in boundary-major order, see :func:`_bnd_alpha_range`), and the predicted
-    rho_b* / rho0 = rho_b / rho0 + dt D rho_b / D t; residuals and k as for the fluid."""
+    rho_b* / rho0 = rho_b / rho0 + dt D rho_b / D t; residuals and k as for the fluid. With ``accumulate``
+    the k just applied is first added to kappa (the fluid's is, in the pressure apply). Only the active
+    boundary particles' k, err and kappa are written: the passes read no others."""
     dim = v.shape[1]
     ud = U(dim)
     vf = v.reshape(v.size)  # unsigned indices into flat views (sphfluid/indexing.py)
@@ -196,6 +198,8 @@ def _bnd_measure_range(active, divergence, v, bf_start, bf_fluid, bg, mass, inv_
                 d += vf[u + U(2)] * gf[p + U(2)]
             s += mass[f] * inv_rho0 * d
         s /= bvol[b]
+        if accumulate:
+            kappa[b] += k[b]
         if divergence:
             e = max(0.0, s)  # a boundary particle never pulls (also in the confined mode)
             k[b] = e * alpha_b[b] / dt
@@ -249,7 +253,8 @@ class DFSPH(ParticleSolver):
         super().compute_density(state, neighbors, params, factor=factor, rho=rho, alpha=alpha)
 
     # --- one solve: shared by the divergence and the density solve --------------------------------
-    def _measure(self, divergence, state, neighbors, params, v, dt, err, k, err_b, k_b):
+    def _measure(self, divergence, state, neighbors, params, v, dt, err, k, err_b, k_b, accumulate=False,
+                 kappa_b=None):
         n = state.n
         clamp = params.dfsph_free_surface
         if divergence:
@@ -267,7 +272,8 @@ class DFSPH(ParticleSolver):
             g = self._bnd_gradient(divergence)[1]
             bparts = parallel.run(_bnd_measure_range, self.pairs.active.shape[0], self.pairs.active, divergence, v,
                                   self.pairs.bf_start, self.pairs.bf_fluid, g, state.mass,
-                                  1.0 / params.rest_density, b.volume, self.rho_b, alpha_b, clamp, dt, err_b, k_b)
+                                  1.0 / params.rest_density, b.volume, self.rho_b, alpha_b, clamp, dt, err_b, k_b,
+                                  accumulate, k_b if kappa_b is None else kappa_b)
             self._bnd_err = _sum_max(bparts)
         else:
             err_b[:] = 0.0
@@ -287,39 +293,48 @@ class DFSPH(ParticleSolver):
         parallel.run(_apply_range, state.n, v, k, kappa, k_b, self.pair_start, self.pidx, self.pf, self.gb,
                      pr.fb_start, pr.fb_idx, self._bnd_gradient(divergence)[0], dt, accumulate, self.dim_tag)
 
-    def _solve(self, divergence, state, neighbors, params, v, dt, warm, warm_b, tol, min_iter, tol_max=0.0):
+    def _solve(self, divergence, state, neighbors, params, v, dt, warm, warm_b, warm_divisor, tol, min_iter,
+               tol_max=0.0):
         """Jacobi iterations on v until the average residual is below tol.
 
-        Returns (iterations, avg, max, kappa, kappa_b): the stiffness of the fluid and boundary particles.
+        ``warm``, ``warm_b``: the last step's stiffness of the fluid and boundary particles (None: a cold
+        start), applied times WARM_START_FACTOR / ``warm_divisor``. Returns (iterations, avg, max, kappa,
+        kappa_b): kappa_b in a buffer other than ``warm_b``, so the step's warm start stays intact until
+        the step is committed.
         """
         n = state.n
         nb = self.boundary.n
         err = self.err
         k = self.buf("k", n)
         kappa = self.buf("kappa_div" if divergence else "kappa_den", n)
+        name = "kappa_b_div" if divergence else "kappa_b_den"
+        kappa_b = self.buf(name, nb)
+        if kappa_b is warm_b:
+            kappa_b = self.buf(name + "_alt", nb)
+        # only the active boundary particles' entries are written and read (_bnd_measure_range)
         err_b = self.buf("err_b", nb)
         k_b = self.buf("k_b", nb)
-        kappa_b = self.buf("kappa_b_div" if divergence else "kappa_b_den", nb)
-        kappa[:] = 0.0
-        kappa_b[:] = 0.0
-        err_b[:] = 0.0  # the passes touch only the boundary particles with fluid neighbours
-        k_b[:] = 0.0
+        divisor = warm_divisor / WARM_START_FACTOR  # one division: the same rounding as (warm / d) * 0.5
+        # warm start [BK17 sec. 4]: half the last kappa (positive only where the particle was
+        # compressed); applying it first saves the extra sweep a fresh residual would cost
         if warm is not None:
-            # warm start [BK17 sec. 4]: half the last kappa (positive only where the particle was
-            # compressed); applying it first saves the extra sweep a fresh residual would cost
-            np.multiply(warm, WARM_START_FACTOR, out=kappa)
-            if warm_b is not None and warm_b.shape[0] == nb:
-                np.multiply(warm_b, WARM_START_FACTOR, out=kappa_b)
-            if kappa.any() or kappa_b.any():
-                self._apply(state, neighbors, v, kappa, kappa, kappa_b, dt, False, divergence)
+            np.divide(warm, divisor, out=kappa)
+        else:
+            kappa[:] = 0.0
+        if warm is not None and warm_b is not None and warm_b.shape[0] == nb:
+            np.divide(warm_b, divisor, out=kappa_b)
+        else:
+            kappa_b[:] = 0.0
+        if warm is not None and (kappa.any() or kappa_b.any()):
+            self._apply(state, neighbors, v, kappa, kappa, kappa_b, dt, False, divergence)
         avg, worst = self._measure(divergence, state, neighbors, params, v, dt, err, k, err_b, k_b)
         scale = dt if divergence else 1.0  # the divergence residual is a rate: compare rate * dt
         it = 0
         max_iter = params.dfsph_max_iterations
         while (avg * scale > tol or it < min_iter or (tol_max > 0.0 and worst * scale > tol_max)) and it < max_iter:
-            kappa_b += k_b
-            self._apply(state, neighbors, v, k, kappa, k_b, dt, True, divergence)
-            avg, worst = self._measure(divergence, state, neighbors, params, v, dt, err, k, err_b, k_b)
+            self._apply(state, neighbors, v, k, kappa, k_b, dt, True, divergence)  # kappa += k
+            # kappa_b += k_b, in the boundary residual's pass
+            avg, worst = self._measure(divergence, state, neighbors, params, v, dt, err, k, err_b, k_b, True, kappa_b)
             it += 1
         return it, avg * scale, worst * scale, kappa, kappa_b
 
@@ -369,30 +384,32 @@ class DFSPH(ParticleSolver):
         new_kappa_v = self.scratch("dfsph_kappa_v", state.extra["dfsph_kappa_v"])
         new_kappa_bv = None
         if params.dfsph_divergence_solver:
-            # kappa_v is stored times the step size (SPlisHSPlasH): rescale to this step
-            w = state.extra["dfsph_kappa_v"] / dt if warm else None
-            wb = self._kappa_bv / dt if warm and self._kappa_bv is not None else None
+            # kappa_v is stored times the step size (SPlisHSPlasH): rescaled to this step (divided by dt)
+            w = state.extra["dfsph_kappa_v"] if warm else None
+            wb = self._kappa_bv if warm else None
             it_v, div_avg, div_max, kappa_v, kappa_bv = self._solve(True, state, neighbors, params, v, dt, w, wb,
-                                                                    params.dfsph_divergence_tolerance / 100.0,
+                                                                    dt, params.dfsph_divergence_tolerance / 100.0,
                                                                     MIN_DIVERGENCE_ITERATIONS)
             np.multiply(kappa_v, dt, out=new_kappa_v)
-            new_kappa_bv = kappa_bv * dt
+            new_kappa_bv = kappa_bv
+            new_kappa_bv *= dt
         else:
             new_kappa_v[:] = 0.0
         # step 4: non-pressure accelerations and the predicted velocity
         a = self.scratch("a", state.a)
         self.nonpressure_accelerations(state, neighbors, params, rho, v, forcing, a)
-        v += dt * a
+        a *= dt  # (a is overwritten with the step's total acceleration below)
+        v += a
         # step 5: constant-density solve
         w = state.extra["dfsph_kappa"] if warm else None
-        wb = self._kappa_b if warm and self._kappa_b is not None else None
-        it, den_avg, den_max, kappa, kappa_b = self._solve(False, state, neighbors, params, v, dt, w, wb,
+        wb = self._kappa_b if warm else None
+        it, den_avg, den_max, kappa, kappa_b = self._solve(False, state, neighbors, params, v, dt, w, wb, 1.0,
                                                            params.dfsph_density_tolerance / 100.0,
                                                            MIN_DENSITY_ITERATIONS,
                                                            params.dfsph_max_density_tolerance / 100.0)
         new_kappa = self.scratch("dfsph_kappa", state.extra["dfsph_kappa"])
         np.copyto(new_kappa, kappa)
-        new_kappa_b = kappa_b.copy()
+        new_kappa_b = kappa_b  # _solve's buffer, not the warm start's: kept until the next step's
         p = self.scratch("p", state.p)
         np.multiply(kappa, params.rest_density, out=p)
         # state.a: the total acceleration of the step
