@@ -24,6 +24,17 @@ are compiled with it): the kernels of the main job (muller2003: the force pass a
 fused searches, through ``NeighborGrid.update_with``) therefore get their flat views as
 arguments, made by the Python caller (``a.reshape(-1)``, a view of a C-contiguous array).
 The pressure solvers' kernels reshape inside (their first step compiles ~0.6 s longer).
+
+Arrays and inlined helpers: Numba binds an ``inline="always"`` helper's array arguments to new
+references, and where its reference-count pruning does not remove them, every call inside a
+particle or candidate loop pays an ``NRT_incref``/``NRT_decref`` pair per array, atomic
+operations on counters the threads share. Measured (one thread, the bench's state at t = 0.8 s):
+the boundary search as a helper with loops and early exits, 6.2 ms a call for 64 000 particles
+that all returned before their first candidate, 0.17 ms written in the loop; the candidate
+compaction as a four-line helper taking the positions and the candidate scratch, 13.6 instead of
+6.8-7.3 ms for the boundary pass. Simple helpers over scalars (the kernels) cost nothing, and some
+with arrays were measured free (``pair_divergence``, ``gather_neighbours``, ``cell_offsets``):
+time a helper that takes arrays against the loop written out before keeping it in a hot loop.
 """
 
 from __future__ import annotations
