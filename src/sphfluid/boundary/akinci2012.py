@@ -164,7 +164,7 @@ class BoundaryParticles:
         """The arrays the Numba passes take, in :func:`boundary_sums_range`' order."""
         if self.fine_start is None:  # no lists: one fallback cell that every position clamps to
             self.fine_dims = np.ones(3, dtype=np.int64)
-            self.fine_start = np.zeros(2, dtype=np.int64)
+            self.fine_start = np.zeros(2, dtype=np.int32)
             self.fine_idx = np.zeros(0, dtype=np.int32)
             self.fine_coarse = np.ones(1, dtype=np.uint8)
         return (self.x, self.volume, self.normal, self.depth, self.origin, self.inv_cell, self.dims, self.strides,
@@ -558,7 +558,7 @@ def make_boundary(geometry, dx: float, h: float, kind: int, periodic=None) -> Bo
     return b
 
 
-FINE_CELLS_MAX = 1 << 26  # above this many fine cells (a 512 MiB start array) the grid above is searched
+FINE_CELLS_MAX = 1 << 24  # above this many fine cells (a 64 MiB start array) the grid above is searched
 
 
 def fine_candidates(b: BoundaryParticles, signed_distance, dx: float) -> None:
@@ -595,11 +595,13 @@ def fine_candidates(b: BoundaryParticles, signed_distance, dx: float) -> None:
     start = np.zeros(n_cells + 1, dtype=np.int64)
     _fine_lists(b.x, b.origin, 2.0 * b.inv_cell, dims, strides, coarse, b.h, start, np.zeros(0, dtype=np.int32), True)
     np.cumsum(start, out=start)
+    if start[-1] >= np.iinfo(np.int32).max:
+        return
     idx = np.empty(int(start[-1]), dtype=np.int32)
     _fine_lists(b.x, b.origin, 2.0 * b.inv_cell, dims, strides, coarse, b.h, start, idx, False)
     b.fine_inv = 2.0 * b.inv_cell
     b.fine_dims = dims
-    b.fine_start = start
+    b.fine_start = start.astype(np.int32)  # half the memory: 7.7 instead of 15 MB for the bench
     b.fine_idx = idx
     b.fine_coarse = coarse
     b._max_candidates = None
