@@ -132,8 +132,8 @@ class BoundaryParticles:
 
     @property
     def max_candidates(self) -> int:
-        """The most boundary particles the 3^dim cells around a point can hold (the scratch size of
-        :func:`boundary_sums_range`): 3^dim times the fullest cell."""
+        """The most candidates a fluid particle can have (the scratch size of :func:`boundary_sums_range`):
+        3^dim times the fullest cell of the grid, or the longest candidate list if longer."""
         if getattr(self, "_max_candidates", None) is None:
             full = int(np.diff(self.cell_start).max()) if self.cell_start.shape[0] > 1 else 0
             dim = self.x.shape[1]
@@ -144,9 +144,9 @@ class BoundaryParticles:
     @property
     def near(self) -> np.ndarray:
         """(n_cells,) uint8: 1 where the 3^dim cells around a cell hold a boundary particle. A fluid
-        particle whose cell is 0 here has no boundary neighbour, and :func:`boundary_sums_range` returns
-        after one load instead of scanning 3^(dim-1) empty rows (most of a dam break's particles:
-        at t = 0.4 s of the bench scene 43 000 of 64 000 skip the scan)."""
+        particle whose cell is 0 here has no boundary neighbour, and where :func:`boundary_sums_range`
+        searches this grid (no candidate list, :func:`fine_candidates`) it skips the 3^(dim-1) empty
+        rows after one load."""
         if getattr(self, "_near", None) is None:
             occupied = (np.diff(self.cell_start) > 0).reshape(tuple(int(d) for d in self.dims[::-1]))
             near = occupied.copy()
@@ -683,7 +683,7 @@ def _grid_density(x0, x1, x2, dim, bx, bvol, origin, inv_cell, dims, strides, ce
     return cnt, sw
 
 
-# --- the fluid's view of the boundary: one inlined loop over the static grid -------------------
+# --- the fluid's view of the boundary: a pass over the fluid particles --------------------------
 
 @nb.njit(nogil=True, fastmath=True, cache=True, error_model="numpy")
 def boundary_sums_range(x, bx, bvol, bnormal, bdepth, origin, inv_cell, dims, strides, cell_start, near, fine_inv,
