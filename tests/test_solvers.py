@@ -163,12 +163,18 @@ def test_acute_polygon_corners_have_boundary_particles_in_their_tips():
         assert np.all(b.volume[d < 2 * dx] > 0)
 
 
+@pytest.mark.parametrize("lists", (True, False))
 @pytest.mark.parametrize("dim", (2, 3))
-def test_boundary_candidate_lists_hold_every_neighbour_of_any_position(dim):
+def test_boundary_candidate_lists_hold_every_neighbour_of_any_position(dim, lists, monkeypatch):
     """The static candidate lists of the h/2 cells (akinci2012.fine_candidates), and the coarse search
     that replaces them in cells deep inside a solid: at random positions anywhere in the box, inside the
     obstacles and a little outside the walls included, the boundary pass finds exactly the boundary
-    particles closer than h (brute force), in both kinds of cell."""
+    particles closer than h (brute force), in both kinds of cell; and everywhere with no lists at all
+    (a grid above FINE_CELLS_MAX)."""
+    from sphfluid.boundary import akinci2012  # noqa: PLC0415
+
+    if not lists:
+        monkeypatch.setattr(akinci2012, "FINE_CELLS_MAX", 0)
     dx = 0.02
     h = 2 * dx
     g = Geometry(np.zeros(dim), np.ones(dim))
@@ -192,7 +198,10 @@ def test_boundary_candidate_lists_hold_every_neighbour_of_any_position(dim):
     cell = np.clip(((x - b.origin[:dim]) * b.fine_inv).astype(np.int64), 0, b.fine_dims[:dim] - 1)
     fc = cell[:, 0] + cell[:, 1] * b.fine_dims[0] + (cell[:, 2] * b.fine_dims[0] * b.fine_dims[1] if dim == 3 else 0)
     coarse = b.fine_coarse[fc] == 1
-    assert 50 < coarse.sum() < n - 50  # both kinds of cell are tested
+    if lists:
+        assert 50 < coarse.sum() < n - 50  # both kinds of cell are tested
+    else:
+        assert b.fine_idx.size == 0 and coarse.all()
     start = np.concatenate([[0], np.cumsum(bcount)])
     for i in range(n):
         r = np.linalg.norm(x[i] - b.x, axis=1)
