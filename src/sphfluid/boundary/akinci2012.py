@@ -64,7 +64,7 @@ repeated on the far side, so that the fluid finds them without minimum-image tes
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numba as nb
 import numpy as np
@@ -116,12 +116,12 @@ class BoundaryParticles:
     # static candidate lists on a grid twice as fine as the one above (:func:`fine_candidates`): the
     # boundary particles within h of each fine cell, fine_start (n_fine + 1,) into fine_idx; a cell
     # with fine_coarse = 1 has no list (deep inside a solid, where no fluid particle should be) and is
-    # searched on the grid above. Unset: every cell searches the grid (one fallback cell).
+    # searched on the grid above. Unset: one fallback cell, which every position clamps to.
     fine_inv: float = 0.0
-    fine_dims: np.ndarray | None = None
-    fine_start: np.ndarray | None = None
-    fine_idx: np.ndarray | None = None
-    fine_coarse: np.ndarray | None = None
+    fine_dims: np.ndarray = field(default_factory=lambda: np.ones(3, dtype=np.int64))
+    fine_start: np.ndarray = field(default_factory=lambda: np.zeros(2, dtype=np.int32))
+    fine_idx: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int32))
+    fine_coarse: np.ndarray = field(default_factory=lambda: np.ones(1, dtype=np.uint8))
 
     @property
     def n(self) -> int:
@@ -137,7 +137,7 @@ class BoundaryParticles:
         if getattr(self, "_max_candidates", None) is None:
             full = int(np.diff(self.cell_start).max()) if self.cell_start.shape[0] > 1 else 0
             dim = self.x.shape[1]
-            longest = int(np.diff(self.fine_start).max()) if self.fine_start is not None else 0
+            longest = int(np.diff(self.fine_start).max())
             self._max_candidates = max(1, 3 ** dim * full, longest)
         return self._max_candidates
 
@@ -162,11 +162,6 @@ class BoundaryParticles:
 
     def args(self):
         """The arrays the Numba passes take, in :func:`boundary_sums_range`' order."""
-        if self.fine_start is None:  # no lists: one fallback cell that every position clamps to
-            self.fine_dims = np.ones(3, dtype=np.int64)
-            self.fine_start = np.zeros(2, dtype=np.int32)
-            self.fine_idx = np.zeros(0, dtype=np.int32)
-            self.fine_coarse = np.ones(1, dtype=np.uint8)
         return (self.x, self.volume, self.normal, self.depth, self.origin, self.inv_cell, self.dims, self.strides,
                 self.cell_start, self.near, self.fine_inv, self.fine_dims, self.fine_start, self.fine_idx,
                 self.fine_coarse)
