@@ -50,7 +50,7 @@ particle scale, strongest in the velocity-level (divergence) solve, which sees t
 directly (measured in the 2D dam break: the fluid at the wall fell at -0.2 m/s beside a column
 at -0.6 m/s; a layer sliding along a floor lost 6.3 % of its speed in 0.15 s, 0.6 % now).
 DFSPH's divergence solve therefore uses the constraint's gradient projected onto the boundary
-particle's ``push_normal`` (:meth:`BoundaryPairs.project`), in the measurement and in the push
+particle's ``push_normal`` (solvers/dfsph.py ``_bnd_setup_range``), in the measurement and in the push
 alike, so that the projection stays symmetric. ``push_normal`` is the face normal for particles
 outside exactly one face of the domain box, and 0 (radial) at its edges and corners and on
 obstacles (projected there, fluid hitting an obstacle's edge head-on reached inside it: the
@@ -110,7 +110,7 @@ class BoundaryParticles:
     depth: np.ndarray | None = None  # (nb,) m, distance under the solid's surface
     self_density: np.ndarray | None = None  # sum_b' V_b' W_bb' (the boundary's own share of its rho / rho0)
     # (nb, 3): the direction of the boundary particle's push in DFSPH's divergence solve
-    # (:meth:`BoundaryPairs.project`): the face normal of the domain wall it lies under, or 0 (radial)
+    # (solvers/dfsph.py ``_bnd_setup_range``): the face normal of the domain wall it lies under, or 0 (radial)
     # at the box's edges and corners (outside two or more faces) and for obstacles
     push_normal: np.ndarray | None = None
     # static candidate lists on a grid twice as fine as the one above (:func:`fine_candidates`): the
@@ -832,55 +832,6 @@ def boundary_sums_range(x, bx, bvol, bnormal, bdepth, origin, inv_cell, dims, st
 
 # --- per-step fluid-boundary pairs, both ways ------------------------------------------------------
 
-@nb.njit(nogil=True, fastmath=True, cache=True)
-def _project_range(fb_idx, fb_g, push_normal, fb_gn, start, stop):
-    """fb_gn[p] = (V_b grad W_ib . n_b) n_b, or V_b grad W_ib where n_b = 0 (edges and corners)."""
-    dim = fb_g.shape[1]
-    for p in range(start, stop):
-        b = fb_idx[p]
-        n0 = push_normal[b, 0]
-        n1 = push_normal[b, 1]
-        n2 = push_normal[b, 2] if dim == 3 else 0.0
-        if n0 == 0.0 and n1 == 0.0 and n2 == 0.0:
-            for d in range(dim):
-                fb_gn[p, d] = fb_g[p, d]
-            continue
-        s = fb_g[p, 0] * n0 + fb_g[p, 1] * n1
-        if dim == 3:
-            s += fb_g[p, 2] * n2
-        fb_gn[p, 0] = s * n0
-        fb_gn[p, 1] = s * n1
-        if dim == 3:
-            fb_gn[p, 2] = s * n2
-
-
-@nb.njit(nogil=True, fastmath=True, cache=True)
-def _project_boundary_major_range(active, bf_start, bf_g, push_normal, bf_gn, start, stop):
-    """bf_gn from bf_g as :func:`_project_range` (the same arithmetic, so bf_gn[q] == fb_gn[bf_pair[q]]).
-
-    A twin on purpose: both kernels calling one inlined projection helper made the projection
-    step 1.2-1.7 -> 2.4-2.9 ms (the bench's state at t = 0.8 s, two threads, three alternated runs)."""
-    dim = bf_g.shape[1]
-    for a in range(start, stop):
-        b = active[a]
-        n0 = push_normal[b, 0]
-        n1 = push_normal[b, 1]
-        n2 = push_normal[b, 2] if dim == 3 else 0.0
-        edge = n0 == 0.0 and n1 == 0.0 and n2 == 0.0
-        for q in range(bf_start[b], bf_start[b + 1]):
-            if edge:
-                for d in range(dim):
-                    bf_gn[q, d] = bf_g[q, d]
-                continue
-            s = bf_g[q, 0] * n0 + bf_g[q, 1] * n1
-            if dim == 3:
-                s += bf_g[q, 2] * n2
-            bf_gn[q, 0] = s * n0
-            bf_gn[q, 1] = s * n1
-            if dim == 3:
-                bf_gn[q, 2] = s * n2
-
-
 @nb.njit(nogil=True, cache=True)
 def _boundary_major_range(active, bf_start, bf_pair, fb_g, bf_g, start, stop):
     """bf_g[q] = fb_g[bf_pair[q]] for the pairs of the active boundary particles [start, stop)."""
@@ -919,7 +870,7 @@ class BoundaryPairs:
     fb_idx     (P,) int32    boundary particle of each pair
     fb_w       (P,)          W_ib
     fb_g       (P, dim)      V_b grad W_ib  (1/m)
-    fb_gn      (P, dim)      its part along the boundary particle's push normal (:meth:`project`)
+    fb_gn      (P, dim)      its part along the boundary particle's push normal (DFSPH)
     bf_start   (nb + 1,)     pairs of boundary b, through bf_pair (indices into fb_*)
     bf_pair    (P,)          pair index;  bf_fluid: the fluid particle of that pair
     bf_g       (P, dim)      fb_g in the order of bf_pair (and bf_gn: fb_gn), for the passes
@@ -1000,20 +951,17 @@ class BoundaryPairs:
         # the boundary particles that have fluid neighbours this step (the passes over the boundary
         # skip the others, usually most of them)
         self.active = np.flatnonzero(self.bf_start[1:] > self.bf_start[:-1]).astype(np.int64)
+
+    def boundary_major(self) -> None:
+        """Fill bf_g, the boundary-major copy of fb_g (after :meth:`take`; DFSPH instead fills it in its
+        own pass over the boundary particles, with its other per-boundary-particle sums)."""
         parallel.run(_boundary_major_range, self.active.shape[0], self.active, self.bf_start, self.bf_pair,
                      self.fb_g, self.bf_g)
 
-    def project(self, boundary: BoundaryParticles) -> np.ndarray:
-        """Fill and return fb_gn, the gradients V_b grad W_ib projected onto each boundary particle's
-        ``push_normal`` (unchanged at edges and corners): the gradient of a boundary particle's
-        density constraint with the part along the wall removed, so that its push on the fluid is
-        normal to the wall and it does not see the fluid slide along the wall (DFSPH; see above)."""
-        total = self.count
+    def projection_buffers(self) -> tuple[np.ndarray, np.ndarray]:
+        """(fb_gn, bf_gn), sized for this step's pairs: the gradients projected onto each boundary
+        particle's ``push_normal``, which DFSPH fills (solvers/dfsph.py ``_bnd_setup_range``)."""
         if self.fb_gn.shape != self.fb_g.shape:
             self.fb_gn = np.zeros_like(self.fb_g)
             self.bf_gn = np.zeros_like(self.fb_g)
-        if total:
-            parallel.run(_project_range, total, self.fb_idx, self.fb_g, boundary.push_normal, self.fb_gn)
-            parallel.run(_project_boundary_major_range, self.active.shape[0], self.active, self.bf_start, self.bf_g,
-                         boundary.push_normal, self.bf_gn)
-        return self.fb_gn
+        return self.fb_gn, self.bf_gn

@@ -27,7 +27,7 @@ boundary-pressure forces.
 * density solve: G_ib = grad W_ib (radial): the positional constraint that holds the fluid
   lattice against the walls (a tank at rest);
 * divergence solve: G_ib = n_b (n_b . grad W_ib), projected onto the wall normal of the
-  domain walls (BoundaryPairs.project; radial at the box's edges and corners and on
+  domain walls (:func:`_bnd_setup_range`; radial at the box's edges and corners and on
   obstacles). Radial, a push-only constraint at the velocity level sees fluid sliding along
   the wall approach the boundary particles ahead of it and pushes it back, while those
   behind it cannot pull: friction at the particle scale (2D dam break: residual height at
@@ -155,28 +155,77 @@ def _density_adv_range(v, rho, rho0, target, pair_start, pidx, pf, gb, alpha, cl
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
-def _bnd_alpha_range(active, bf_start, bf_fluid, bg, mass, inv_rho0, bvol, den_min, alpha_b, start, stop):
-    """alpha_b = 1 / sum_f V_f V_b |G_bf|^2: a boundary particle cannot move, so only the fluid
-    neighbours' reaction enters its diagonal (the second sum of [BK17] eq. (11)); bg holds the
-    gradients V_b G_bf of the solve in boundary-major order (BoundaryPairs.bf_g radial, or bf_gn
-    along the wall normal)."""
-    dim = bg.shape[1]
+def _bnd_setup_range(active, bf_start, bf_pair, bf_fluid, fb_g, fb_w, push_normal, mass, inv_rho0, bvol,
+                     self_density, den_min, bf_g, bf_gn, fb_gn, rho_b, alpha_b, alpha_bv, start, stop):
+    """Everything a step needs per active boundary particle b, in one pass over its pairs:
+
+    * bf_g, bf_gn: the pairs' V_b grad W_bf in boundary-major order, radial and projected onto b's
+      push normal, V_b n_b (n_b . grad W_bf) (unchanged where n_b = 0: the box's edges and corners,
+      obstacles; boundary/akinci2012.py says why the divergence solve pushes along the normal);
+      fb_gn: the projected ones in fluid-major order too (pair p = bf_pair[q], once each, so the
+      ranges' writes never meet), for the divergence solve's pressure apply;
+    * rho_b / rho0 = self_density_b + sum_f V_f W_bf (physics/sph_passes.py boundary_density_pass);
+    * alpha_b = 1 / sum_f V_f V_b |G_bf|^2 for the density solve (G radial) and alpha_bv for the
+      divergence solve (G projected): a boundary particle cannot move, so only the fluid neighbours'
+      reaction enters its diagonal (the second sum of [BK17] eq. (11)).
+
+    The same arithmetic as the six passes it replaces (a boundary-major copy, the projection both
+    ways, the boundary density, alpha twice), which took 3.2-3.3 ms a step at the bench's t = 0.8 s on
+    two threads (per-pass profile). This pass alone there, minimum of 30 calls: 1.14 ms on two threads
+    (2.24 on one), against 0.92 + 0.39 (1.76 + 0.73) with the fluid-major projection as a pass of its
+    own: the scattered writes to fb_gn cost less than a second pass over the pairs."""
+    dim = fb_g.shape[1]
     for a in range(start, stop):
         b = active[a]
-        s = 0.0
+        n0 = push_normal[b, 0]
+        n1 = push_normal[b, 1]
+        n2 = push_normal[b, 2] if dim == 3 else 0.0
+        edge = n0 == 0.0 and n1 == 0.0 and n2 == 0.0
+        sd = self_density[b]
+        sr = 0.0
+        sn = 0.0
         for q in range(bf_start[b], bf_start[b + 1]):
-            g2 = bg[q, 0] * bg[q, 0] + bg[q, 1] * bg[q, 1]
+            p = bf_pair[q]
+            f = bf_fluid[q]
+            sd += mass[f] * inv_rho0 * fb_w[p]
+            g0 = fb_g[p, 0]
+            g1 = fb_g[p, 1]
+            g2 = fb_g[p, 2] if dim == 3 else 0.0
+            bf_g[q, 0] = g0
+            bf_g[q, 1] = g1
             if dim == 3:
-                g2 += bg[q, 2] * bg[q, 2]
-            s += mass[bf_fluid[q]] * inv_rho0 / bvol[b] * g2
-        alpha_b[b] = 1.0 / max(s, den_min)  # floored as the fluid's (physics/sph_passes.py)
+                bf_g[q, 2] = g2
+            if edge:
+                h0 = g0
+                h1 = g1
+                h2 = g2
+            else:
+                d = g0 * n0 + g1 * n1
+                if dim == 3:
+                    d += g2 * n2
+                h0 = d * n0
+                h1 = d * n1
+                h2 = d * n2
+            bf_gn[q, 0] = h0
+            bf_gn[q, 1] = h1
+            fb_gn[p, 0] = h0
+            fb_gn[p, 1] = h1
+            if dim == 3:
+                bf_gn[q, 2] = h2
+                fb_gn[p, 2] = h2
+            w = mass[f] * inv_rho0 / bvol[b]
+            sr += w * (g0 * g0 + g1 * g1 + g2 * g2)
+            sn += w * (h0 * h0 + h1 * h1 + h2 * h2)
+        rho_b[b] = sd
+        alpha_b[b] = 1.0 / max(sr, den_min)  # floored as the fluid's (physics/sph_passes.py)
+        alpha_bv[b] = 1.0 / max(sn, den_min)
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
 def _bnd_measure_range(active, divergence, v, bf_start, bf_fluid, bg, mass, inv_rho0, bvol, rho_b, alpha_b, clamp,
                        dt, err, k, accumulate, kappa, start, stop):
     """The boundary particles' constraints: D rho_b / D t = sum_f V_f v_f . G_fb (the boundary is at rest;
-    bg holds the solve's V_b G_fb in boundary-major order, see :func:`_bnd_alpha_range`), and the predicted
+    bg holds the solve's V_b G_fb in boundary-major order, see :func:`_bnd_setup_range`), and the predicted
     rho_b* / rho0 = rho_b / rho0 + dt D rho_b / D t; residuals and k as for the fluid. With ``accumulate``
     the k just applied is first added to kappa (the fluid's is, in the pressure apply). Only the active
     boundary particles' k, err and kappa are written: the passes read no others."""
@@ -251,6 +300,22 @@ class DFSPH(ParticleSolver):
 
     def compute_density(self, state, neighbors, params, factor: bool = True, rho=None, alpha=None) -> None:
         super().compute_density(state, neighbors, params, factor=factor, rho=rho, alpha=alpha)
+
+    def boundary_setup(self, state, params) -> None:
+        """One pass over the boundary particles next to the fluid (:func:`_bnd_setup_range`): the pairs'
+        gradients in boundary-major order, radial and projected onto the wall normal (and the projected
+        ones fluid-major), rho_b, alpha_b and alpha_bv."""
+        b = self.boundary
+        pr = self.pairs
+        self.alpha_b = self.buf("alpha_b", b.n)
+        self.alpha_bv = self.buf("alpha_bv", b.n)
+        fb_gn, bf_gn = pr.projection_buffers()
+        self.rho_b[:] = b.self_density
+        if pr.count:
+            parallel.run(_bnd_setup_range, pr.active.shape[0], pr.active, pr.bf_start, pr.bf_pair, pr.bf_fluid,
+                         pr.fb_g, pr.fb_w, b.push_normal, state.mass, 1.0 / params.rest_density, b.volume,
+                         b.self_density, 0.1 * self.lattice_gradient_sum(params), pr.bf_g, bf_gn, fb_gn,
+                         self.rho_b, self.alpha_b, self.alpha_bv)
 
     # --- one solve: shared by the divergence and the density solve --------------------------------
     def _measure(self, divergence, state, neighbors, params, v, dt, err, k, err_b, k_b, accumulate=False,
@@ -365,16 +430,6 @@ class DFSPH(ParticleSolver):
         # surface) the mean density, since a uniform offset cannot be removed from a box whose
         # volume is fixed (particle disorder moves the summed mean density off rho0 by ~0.1 %)
         self.target = 1.0 if params.dfsph_free_surface else float(rho.mean()) / params.rest_density
-        b = self.boundary
-        self.alpha_b = self.buf("alpha_b", b.n)
-        self.alpha_bv = self.buf("alpha_bv", b.n)
-        self.pairs.project(b)  # the boundary constraints' gradients along the wall normals (divergence solve)
-        if self.pairs.count:
-            den_min = 0.1 * self.lattice_gradient_sum(params)
-            for g, out in ((self.pairs.bf_g, self.alpha_b), (self.pairs.bf_gn, self.alpha_bv)):
-                parallel.run(_bnd_alpha_range, self.pairs.active.shape[0], self.pairs.active, self.pairs.bf_start,
-                             self.pairs.bf_fluid, g, state.mass, 1.0 / params.rest_density,
-                             b.volume, den_min, out)
         v = self.scratch("v", state.v)
         np.copyto(v, state.v)
         warm = params.dfsph_warm_start

@@ -278,7 +278,13 @@ class ParticleSolver(Solver):
         # the boundary particles' own densities (their pressure, boundary/akinci2012.py); the pairs
         # were recorded by the density pass
         self.rho_b = self.buf("rho_b", b.n)
-        boundary_density_pass(self.pairs, b, state.mass, params.rest_density, self.rho_b)
+        self.boundary_setup(state, params)
+
+    def boundary_setup(self, state, params) -> None:
+        """The passes over the boundary particles after the density pass: the boundary-major copy of the
+        pairs' gradients (BoundaryPairs.bf_g) and the boundary particles' densities ``rho_b``."""
+        self.pairs.boundary_major()
+        boundary_density_pass(self.pairs, self.boundary, state.mass, params.rest_density, self.rho_b)
 
     def nonpressure_accelerations(self, state, neighbors, params, rho, v, forcing, out) -> None:
         """Gravity, viscosity (fluid and walls), surface tension ([AAT13], or with csf_surface_tension the
