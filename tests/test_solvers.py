@@ -255,6 +255,57 @@ def test_density_pass_records_the_boundary_pairs_of_a_brute_force_search(dim):
 
 
 @pytest.mark.parametrize("dim", (2, 3))
+def test_dfsph_boundary_setup_matches_a_numpy_evaluation(dim):
+    """DFSPH's one pass over the boundary particles next to the fluid (dfsph._bnd_setup_range) against
+    NumPy from the fluid-major pairs: the boundary-major gradients (a copy of fb_g in bf_pair order), the
+    gradients projected onto each boundary particle's push normal in both orders (unprojected where the
+    normal is 0: edges, corners, the obstacle), rho_b / rho0 = self_density + sum_f V_f W_bf, alpha_b and
+    alpha_bv = 1 / max(sum_f V_f V_b |G_bf|^2, den_min); on jittered positions next to the walls and an
+    obstacle, over two threads."""
+    dx = 0.012 if dim == 2 else 0.03
+    obstacle = {"shape": "circle" if dim == 2 else "sphere", "center": [0.5] + [0.12] * (dim - 1), "radius": 0.08}
+    sim = sphfluid.Simulation(scene(dim, (1.0, 0.6) if dim == 2 else (1.0, 0.5, 0.4),
+                                    [box([0.0] * dim, [1.0, 0.4] + [0.4] * (dim - 2))], "dfsph", [obstacle],
+                                    particle_spacing=dx))
+    rng = np.random.default_rng(5)
+    sim.state.x += rng.uniform(-0.3 * dx, 0.3 * dx, size=sim.state.x.shape)
+    s, st, prm = sim.solver, sim.state, sim.params
+    threads = parallel.threads()
+    parallel.set_threads(2)
+    try:
+        s.update_neighbors(sim.grid, st, prm)
+        s.compute_density(st, sim.grid, prm, factor=True)
+    finally:
+        parallel.set_threads(threads)
+    pr, b = s.pairs, s.boundary
+    P = pr.count
+    fluid_of_pair = np.repeat(np.arange(st.n), np.diff(pr.fb_start))
+    n_b = b.push_normal[pr.fb_idx[:P], :dim]
+    edge = ~n_b.any(axis=1)
+    assert edge.any() and (~edge).any()  # both kinds of boundary particle have fluid neighbours
+    g = pr.fb_g[:P]
+    gn = np.where(edge[:, None], g, np.einsum("ij,ij->i", g, n_b)[:, None] * n_b)
+    np.testing.assert_allclose(pr.fb_gn[:P], gn, rtol=1e-12, atol=1e-12 * np.abs(g).max())
+    inv_rho0 = 1.0 / prm.rest_density
+    den_min = 0.1 * s.lattice_gradient_sum(prm)
+    active = np.flatnonzero(np.bincount(pr.fb_idx[:P], minlength=b.n))
+    assert np.array_equal(pr.active, active)
+    for bb in active:
+        q = slice(pr.bf_start[bb], pr.bf_start[bb + 1])
+        pairs = pr.bf_pair[q]
+        assert np.all(pr.fb_idx[pairs] == bb) and np.array_equal(pr.bf_fluid[q], fluid_of_pair[pairs])
+        assert np.array_equal(pr.bf_g[q], g[pairs])
+        np.testing.assert_allclose(pr.bf_gn[q], gn[pairs], rtol=1e-12, atol=1e-12 * np.abs(g).max())
+        vf = st.mass[fluid_of_pair[pairs]] * inv_rho0
+        assert s.rho_b[bb] == pytest.approx(b.self_density[bb] + np.sum(vf * pr.fb_w[pairs]), rel=1e-12)
+        for out, grad in ((s.alpha_b, g[pairs]), (s.alpha_bv, gn[pairs])):
+            expect = 1.0 / max(np.sum(vf / b.volume[bb] * np.sum(grad * grad, axis=1)), den_min)
+            assert out[bb] == pytest.approx(expect, rel=1e-12)
+    others = np.setdiff1d(np.arange(b.n), active)
+    assert np.array_equal(s.rho_b[others], b.self_density[others])
+
+
+@pytest.mark.parametrize("dim", (2, 3))
 def test_density_pass_matches_a_numpy_evaluation(dim):
     """rho, DFSPH's alpha and the pair cache (pidx, pf = V_j grad W_ij, pv = m_j (x_ij . grad W_ij) /
     (r^2 + eta^2)) of the density pass, whose kernel loop runs over gathered scratch (vectorised), against
