@@ -210,30 +210,42 @@ def test_boundary_candidate_lists_hold_every_neighbour_of_any_position(dim, list
         np.testing.assert_allclose(sw[i], np.sum(b.volume[expect] * kern.W(r[expect])), rtol=1e-9, atol=1e-12)
 
 
+def walls_and_obstacle_sim(dim):
+    """DFSPH, a layer of water over the floor of a box with an obstacle (circle or sphere) in it."""
+    dx = 0.012 if dim == 2 else 0.03
+    obstacle = {"shape": "circle" if dim == 2 else "sphere", "center": [0.5] + [0.12] * (dim - 1), "radius": 0.08}
+    return sphfluid.Simulation(scene(dim, (1.0, 0.6) if dim == 2 else (1.0, 0.5, 0.4),
+                                     [box([0.0] * dim, [1.0, 0.4] + [0.4] * (dim - 2))], "dfsph", [obstacle],
+                                     particle_spacing=dx))
+
+
+def density_on_two_threads(sim, seed):
+    """Jitter the particles by up to 0.3 dx (off the lattice), then rebuild the neighbour lists and run
+    the solver's density pass with its pair cache, over two threads."""
+    dx = sim.params.particle_spacing
+    rng = np.random.default_rng(seed)
+    sim.state.x += rng.uniform(-0.3 * dx, 0.3 * dx, size=sim.state.x.shape)
+    threads = parallel.threads()
+    parallel.set_threads(2)
+    try:
+        sim.solver.update_neighbors(sim.grid, sim.state, sim.params)
+        sim.solver.compute_density(sim.state, sim.grid, sim.params, factor=True)
+    finally:
+        parallel.set_threads(threads)
+
+
 @pytest.mark.parametrize("dim", (2, 3))
 def test_density_pass_records_the_boundary_pairs_of_a_brute_force_search(dim):
     """The density pass records the fluid-boundary pairs (BoundaryPairs.take) while it sums over the
     boundary, each thread into a region of its own; regions too small are grown and the pass rerun.
     Against a brute-force search on jittered positions near the walls and an obstacle, over two
     threads: every pair within h and no other, in fb_start order, with W_ib and V_b grad W_ib."""
-    dx = 0.012 if dim == 2 else 0.03
-    obstacle = {"shape": "circle" if dim == 2 else "sphere", "center": [0.5] + [0.12] * (dim - 1), "radius": 0.08}
-    sim = sphfluid.Simulation(scene(dim, (1.0, 0.6) if dim == 2 else (1.0, 0.5, 0.4),
-                                    [box([0.0] * dim, [1.0, 0.4] + [0.4] * (dim - 2))], "dfsph", [obstacle],
-                                    particle_spacing=dx))
+    sim = walls_and_obstacle_sim(dim)
     n = sim.state.n
     assert n > parallel.SERIAL_BELOW  # so that the pass runs as two ranges
-    rng = np.random.default_rng(3)
-    sim.state.x += rng.uniform(-0.3 * dx, 0.3 * dx, size=sim.state.x.shape)
     s = sim.solver
-    threads = parallel.threads()
-    parallel.set_threads(2)
-    try:
-        s.pairs.region_cap = 16  # far too small: the first pass overflows
-        s.update_neighbors(sim.grid, sim.state, sim.params)
-        s.compute_density(sim.state, sim.grid, sim.params, factor=True)
-    finally:
-        parallel.set_threads(threads)
+    s.pairs.region_cap = 16  # far too small: the first pass overflows
+    density_on_two_threads(sim, 3)
     pr, b, x = s.pairs, s.boundary, sim.state.x
     kern = s.kernel(sim.params)
     assert pr.region_cap > 16 and pr.count > 100
@@ -262,21 +274,9 @@ def test_dfsph_boundary_setup_matches_a_numpy_evaluation(dim):
     normal is 0: edges, corners, the obstacle), rho_b / rho0 = self_density + sum_f V_f W_bf, alpha_b and
     alpha_bv = 1 / max(sum_f V_f V_b |G_bf|^2, den_min); on jittered positions next to the walls and an
     obstacle, over two threads."""
-    dx = 0.012 if dim == 2 else 0.03
-    obstacle = {"shape": "circle" if dim == 2 else "sphere", "center": [0.5] + [0.12] * (dim - 1), "radius": 0.08}
-    sim = sphfluid.Simulation(scene(dim, (1.0, 0.6) if dim == 2 else (1.0, 0.5, 0.4),
-                                    [box([0.0] * dim, [1.0, 0.4] + [0.4] * (dim - 2))], "dfsph", [obstacle],
-                                    particle_spacing=dx))
-    rng = np.random.default_rng(5)
-    sim.state.x += rng.uniform(-0.3 * dx, 0.3 * dx, size=sim.state.x.shape)
+    sim = walls_and_obstacle_sim(dim)
+    density_on_two_threads(sim, 5)
     s, st, prm = sim.solver, sim.state, sim.params
-    threads = parallel.threads()
-    parallel.set_threads(2)
-    try:
-        s.update_neighbors(sim.grid, st, prm)
-        s.compute_density(st, sim.grid, prm, factor=True)
-    finally:
-        parallel.set_threads(threads)
     pr, b = s.pairs, s.boundary
     P = pr.count
     fluid_of_pair = np.repeat(np.arange(st.n), np.diff(pr.fb_start))
@@ -314,16 +314,8 @@ def test_density_pass_matches_a_numpy_evaluation(dim):
     dx = 0.012 if dim == 2 else 0.03
     sim = sphfluid.Simulation(scene(dim, (0.6, 0.5) if dim == 2 else (0.6, 0.5, 0.4),
                                     [box([0.0] * dim, [0.4, 0.3] + [0.3] * (dim - 2))], "dfsph", particle_spacing=dx))
-    rng = np.random.default_rng(7)
-    sim.state.x += rng.uniform(-0.3 * dx, 0.3 * dx, size=sim.state.x.shape)
+    density_on_two_threads(sim, 7)
     s, st, prm = sim.solver, sim.state, sim.params
-    threads = parallel.threads()
-    parallel.set_threads(2)
-    try:
-        s.update_neighbors(sim.grid, st, prm)
-        s.compute_density(st, sim.grid, prm, factor=True)
-    finally:
-        parallel.set_threads(threads)
     kern = s.kernel(prm)
     rho0 = prm.rest_density
     b = s.boundary
