@@ -46,7 +46,7 @@ from .. import parallel
 from ..indexing import U
 from ..params import Param, declare
 from ..physics.kernels_cubic import kernel_f, kernel_w
-from ..physics.sph_passes import gather_neighbours, neighbour_scratch
+from ..physics.sph_passes import boundary_density_pass, gather_neighbours, neighbour_scratch
 from .base import StepStats
 from .pressure_base import ParticleSolver
 
@@ -191,6 +191,11 @@ class WCSPH(ParticleSolver):
     def stiffness(self, params) -> float:
         """B = rho0 c_s^2 / gamma of the Tait equation (Pa)."""
         return params.rest_density * self.sound_speed(params) ** 2 / TAIT_GAMMA
+
+    def boundary_setup(self, state, params) -> None:
+        """Only the boundary particles' densities: the force pass reads the pairs fluid-major, so the
+        boundary-major copy of their gradients (BoundaryPairs.boundary_major) is not made."""
+        boundary_density_pass(self.pairs, self.boundary, state.mass, params.rest_density, self.rho_b)
 
     def extra_time_step_limit(self, state, params) -> float:
         hs = 0.5 * params.support_radius
