@@ -26,8 +26,9 @@ from .scenes import from_dict
 
 TANK = (4.0, 1.5, 3.0)
 #: issue 5's target on the 2-core reference machine (particle-simulated-seconds per wall second);
-#: a well-known C++ DFSPH delivers about 1800 there on the same scene
 TARGETS = {"dfsph": 3000.0}
+#: what a well-known C++ DFSPH delivers on the same scene on the 2-core reference machine (issue 5)
+REFERENCE = {"dfsph": 1800.0}
 
 
 def dam_break_scene(solver: str = "dfsph", spacing: float = 0.025, **parameters):
@@ -116,6 +117,8 @@ def main(argv=None) -> int:
         verdict = "" if target is None else f"  >= {target:g} {'PASS' if r.throughput >= target else 'FAIL'}"
         if target is not None and (args.span != 1.0 or args.spacing != 0.025):
             verdict += " (the target is for the 1 s, 0.025 m scene)"
+        elif name in REFERENCE:
+            verdict += f" (a well-known C++ {name}: ~{REFERENCE[name]:g} on 2 cores)"
         print(f"{name:8s} {r.particles:9d} {r.simulated:6.3f} {r.wall:7.2f} {r.steps:5d} {r.mean_dt * 1e3:6.2f}ms "
               f"{r.mean_iterations:6.1f} {r.max_density_error_avg * 100:10.3f}% {r.throughput:12.0f}{verdict}")
     print(f"threads: {parallel.threads()}")
