@@ -845,21 +845,28 @@ def _boundary_major_range(active, bf_start, bf_pair, fb_g, bf_g, start, stop):
 
 
 @nb.njit(cache=True)
-def _transpose(fb_start, fb_idx, nb, bf_start, bf_pair, bf_fluid):
-    """Group the pairs by boundary particle: pairs of b are bf_pair[bf_start[b]:bf_start[b+1]]."""
+def _transpose(fb_start, fb_idx, nb, bf_start, bf_pair, bf_fluid, fill, active):
+    """Group the pairs by boundary particle: pairs of b are bf_pair[bf_start[b]:bf_start[b+1]]. Returns
+    na, with active[:na] the boundary particles that have pairs, in order (``fill``: scratch of nb)."""
     n = fb_start.shape[0] - 1
-    bf_start[:] = 0
+    for b in range(nb + 1):
+        bf_start[b] = 0
     for p in range(fb_idx.shape[0]):
         bf_start[fb_idx[p] + 1] += 1
+    na = 0
     for b in range(nb):
+        if bf_start[b + 1] > 0:  # still b's count here
+            active[na] = b
+            na += 1
         bf_start[b + 1] += bf_start[b]
-    fill = bf_start[:-1].copy()
+        fill[b] = bf_start[b]
     for i in range(n):
         for p in range(fb_start[i], fb_start[i + 1]):
             b = fb_idx[p]
             bf_pair[fill[b]] = p
             bf_fluid[fill[b]] = i
             fill[b] += 1
+    return na
 
 
 class BoundaryPairs:
@@ -893,6 +900,8 @@ class BoundaryPairs:
         self.bf_g = np.zeros((0, 3))
         self.bf_gn = np.zeros((0, 3))
         self.active = np.zeros(0, dtype=np.int64)
+        self._fill = np.zeros(0, dtype=np.int64)  # _transpose's scratch and its list of active particles
+        self._active = np.zeros(0, dtype=np.int64)
         # the density pass's pair records (:meth:`records`), one region per thread
         self.region_cap = 4096
         self._rec_idx = np.zeros(0, dtype=np.int32)
@@ -921,7 +930,10 @@ class BoundaryPairs:
     def take(self, counts: np.ndarray, written, boundary: BoundaryParticles) -> None:
         """The pairs of this step from the density pass's records: ``counts`` boundary neighbours per
         fluid particle, ``written`` records per region (regions in particle order, so their
-        concatenation is in fb_start order), then the pairs grouped by boundary particle."""
+        concatenation is in fb_start order), then the pairs grouped by boundary particle.
+
+        The record arrays become fb_idx, fb_w and fb_g: the first region is in place, and each later
+        one is moved down behind the one before (the next step's pass writes its records over them)."""
         n = counts.shape[0]
         dim = self._rec_g.shape[1]
         if self.fb_start.shape[0] != n + 1:
@@ -930,27 +942,30 @@ class BoundaryPairs:
         total = int(self.fb_start[-1])
         if total != sum(written):
             raise AssertionError(f"boundary pairs: {total} counted, {sum(written)} recorded")
-        if self.fb_idx.shape[0] < total or self.fb_g.shape[1] != dim:
+        self.fb_idx, self.fb_w, self.fb_g = self._rec_idx, self._rec_w, self._rec_g
+        pos = written[0]
+        for k in range(1, len(written)):
+            c = written[k]
+            src = slice(k * self.region_cap, k * self.region_cap + c)
+            # source and destination may overlap: NumPy's assignment copies as if they did not
+            self.fb_idx[pos:pos + c] = self.fb_idx[src]
+            self.fb_w[pos:pos + c] = self.fb_w[src]
+            self.fb_g[pos:pos + c] = self.fb_g[src]
+            pos += c
+        if self.bf_pair.shape[0] < total or self.bf_g.shape[1] != dim:
             cap = int(total * 1.3) + 64
-            self.fb_idx = np.zeros(cap, dtype=np.int32)
-            self.fb_w = np.zeros(cap)
-            self.fb_g = np.zeros((cap, dim))
             self.bf_pair = np.zeros(cap, dtype=np.int64)
             self.bf_fluid = np.zeros(cap, dtype=np.int64)
             self.bf_g = np.zeros((cap, dim))
         if self.bf_start.shape[0] != boundary.n + 1:
             self.bf_start = np.zeros(boundary.n + 1, dtype=np.int64)
-        pos = 0
-        for k, c in enumerate(written):
-            src = slice(k * self.region_cap, k * self.region_cap + c)
-            self.fb_idx[pos:pos + c] = self._rec_idx[src]
-            self.fb_w[pos:pos + c] = self._rec_w[src]
-            self.fb_g[pos:pos + c] = self._rec_g[src]
-            pos += c
-        _transpose(self.fb_start, self.fb_idx[:total], boundary.n, self.bf_start, self.bf_pair, self.bf_fluid)
+            self._fill = np.zeros(boundary.n, dtype=np.int64)
+            self._active = np.zeros(boundary.n, dtype=np.int64)
         # the boundary particles that have fluid neighbours this step (the passes over the boundary
-        # skip the others, usually most of them)
-        self.active = np.flatnonzero(self.bf_start[1:] > self.bf_start[:-1]).astype(np.int64)
+        # skip the others, usually most of them): self.active
+        na = _transpose(self.fb_start, self.fb_idx[:total], boundary.n, self.bf_start, self.bf_pair, self.bf_fluid,
+                        self._fill, self._active)
+        self.active = self._active[:na]
 
     def boundary_major(self) -> None:
         """Fill bf_g, the boundary-major copy of fb_g (after :meth:`take`; DFSPH instead fills it in its
