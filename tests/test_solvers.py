@@ -269,11 +269,11 @@ def test_density_pass_records_the_boundary_pairs_of_a_brute_force_search(dim):
 @pytest.mark.parametrize("dim", (2, 3))
 def test_dfsph_boundary_setup_matches_a_numpy_evaluation(dim):
     """DFSPH's one pass over the boundary particles next to the fluid (dfsph._bnd_setup_range) against
-    NumPy from the fluid-major pairs: the boundary-major gradients (a copy of fb_g in bf_pair order), the
-    gradients projected onto each boundary particle's push normal in both orders (unprojected where the
-    normal is 0: edges, corners, the obstacle), rho_b / rho0 = self_density + sum_f V_f W_bf, alpha_b and
-    alpha_bv = 1 / max(sum_f V_f V_b |G_bf|^2, den_min); on jittered positions next to the walls and an
-    obstacle, over two threads."""
+    NumPy from the fluid-major pairs: the gradients projected onto each boundary particle's push normal
+    (unprojected where the normal is 0: edges, corners, the obstacle), fluid-major; the boundary residuals'
+    V_f grad W_bf in bf_pair order, radial and projected; rho_b / rho0 = self_density + sum_f V_f W_bf,
+    alpha_b and alpha_bv = 1 / max(sum_f V_f V_b |G_bf|^2, den_min); on jittered positions next to the
+    walls and an obstacle, over two threads."""
     sim = walls_and_obstacle_sim(dim)
     density_on_two_threads(sim, 5)
     s, st, prm = sim.solver, sim.state, sim.params
@@ -294,9 +294,10 @@ def test_dfsph_boundary_setup_matches_a_numpy_evaluation(dim):
         q = slice(pr.bf_start[bb], pr.bf_start[bb + 1])
         pairs = pr.bf_pair[q]
         assert np.all(pr.fb_idx[pairs] == bb) and np.array_equal(pr.bf_fluid[q], fluid_of_pair[pairs])
-        assert np.array_equal(pr.bf_g[q], g[pairs])
-        np.testing.assert_allclose(pr.bf_gn[q], gn[pairs], rtol=1e-12, atol=1e-12 * np.abs(g).max())
         vf = st.mass[fluid_of_pair[pairs]] * inv_rho0
+        scale = (vf / b.volume[bb])[:, None]  # V_b grad W -> V_f grad W
+        np.testing.assert_allclose(s.bnd_g[q], scale * g[pairs], rtol=1e-12, atol=1e-12 * np.abs(g).max())
+        np.testing.assert_allclose(s.bnd_gn[q], scale * gn[pairs], rtol=1e-12, atol=1e-12 * np.abs(g).max())
         assert s.rho_b[bb] == pytest.approx(b.self_density[bb] + np.sum(vf * pr.fb_w[pairs]), rel=1e-12)
         for out, grad in ((s.alpha_b, g[pairs]), (s.alpha_bv, gn[pairs])):
             expect = 1.0 / max(np.sum(vf / b.volume[bb] * np.sum(grad * grad, axis=1)), den_min)

@@ -880,10 +880,11 @@ class BoundaryPairs:
     fb_gn      (P, dim)      its part along the boundary particle's push normal (DFSPH)
     bf_start   (nb + 1,)     pairs of boundary b, through bf_pair (indices into fb_*)
     bf_pair    (P,)          pair index;  bf_fluid: the fluid particle of that pair
-    bf_g       (P, dim)      fb_g in the order of bf_pair (and bf_gn: fb_gn), for the passes
+    bf_g       (P, dim)      fb_g in the order of bf_pair (:meth:`boundary_major`), for the passes
                              over boundary particles, which then stream the gradients instead of
                              gathering them: the bench's boundary residual at t = 0.8 s, one
-                             thread, 1.46 -> 0.92 ms (gathered once a step, in parallel)
+                             thread, 1.46 -> 0.92 ms (gathered once a step, in parallel). DFSPH
+                             keeps its own boundary-major copies instead (solvers/dfsph.py)
     active     (na,)         the boundary particles with at least one pair
     =========  ============  =====================================================
     """
@@ -898,7 +899,6 @@ class BoundaryPairs:
         self.bf_pair = np.zeros(0, dtype=np.int64)
         self.bf_fluid = np.zeros(0, dtype=np.int64)
         self.bf_g = np.zeros((0, 3))
-        self.bf_gn = np.zeros((0, 3))
         self.active = np.zeros(0, dtype=np.int64)
         self._fill = np.zeros(0, dtype=np.int64)  # _transpose's scratch and its list of active particles
         self._active = np.zeros(0, dtype=np.int64)
@@ -973,10 +973,9 @@ class BoundaryPairs:
         parallel.run(_boundary_major_range, self.active.shape[0], self.active, self.bf_start, self.bf_pair,
                      self.fb_g, self.bf_g)
 
-    def projection_buffers(self) -> tuple[np.ndarray, np.ndarray]:
-        """(fb_gn, bf_gn), sized for this step's pairs: the gradients projected onto each boundary
-        particle's ``push_normal``, which DFSPH fills (solvers/dfsph.py ``_bnd_setup_range``)."""
+    def projection_buffer(self) -> np.ndarray:
+        """fb_gn, sized for this step's pairs: the gradients projected onto each boundary particle's
+        ``push_normal``, which DFSPH fills (solvers/dfsph.py ``_bnd_setup_range``)."""
         if self.fb_gn.shape != self.fb_g.shape:
             self.fb_gn = np.zeros_like(self.fb_g)
-            self.bf_gn = np.zeros_like(self.fb_g)
-        return self.fb_gn, self.bf_gn
+        return self.fb_gn

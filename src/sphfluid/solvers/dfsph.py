@@ -156,14 +156,15 @@ def _density_adv_range(v, rho, rho0, target, pair_start, pidx, pf, gb, alpha, cl
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
 def _bnd_setup_range(active, bf_start, bf_pair, bf_fluid, fb_g, fb_w, push_normal, mass, inv_rho0, bvol,
-                     self_density, den_min, bf_g, bf_gn, fb_gn, rho_b, alpha_b, alpha_bv, start, stop):
+                     self_density, den_min, bg, bgn, fb_gn, rho_b, alpha_b, alpha_bv, start, stop):
     """Everything a step needs per active boundary particle b, in one pass over its pairs:
 
-    * bf_g, bf_gn: the pairs' V_b grad W_bf in boundary-major order, radial and projected onto b's
-      push normal, V_b n_b (n_b . grad W_bf) (unchanged where n_b = 0: the box's edges and corners,
-      obstacles; boundary/akinci2012.py says why the divergence solve pushes along the normal);
-      fb_gn: the projected ones in fluid-major order too (pair p = bf_pair[q], once each, so the
-      ranges' writes never meet), for the divergence solve's pressure apply;
+    * bg, bgn: the constraints' gradients in boundary-major order as the boundary residuals read
+      them, V_f grad W_bf (V_f = m_f / rho0), radial and projected onto b's push normal,
+      V_f n_b (n_b . grad W_bf) (unchanged where n_b = 0: the box's edges and corners, obstacles;
+      boundary/akinci2012.py says why the divergence solve pushes along the normal); fb_gn: the
+      projected V_b grad W_ib in fluid-major order (pair p = bf_pair[q], once each, so the ranges'
+      writes never meet), for the divergence solve's pressure apply;
     * rho_b / rho0 = self_density_b + sum_f V_f W_bf (physics/sph_passes.py boundary_density_pass);
     * alpha_b = 1 / sum_f V_f V_b |G_bf|^2 for the density solve (G radial) and alpha_bv for the
       divergence solve (G projected): a boundary particle cannot move, so only the fluid neighbours'
@@ -191,10 +192,11 @@ def _bnd_setup_range(active, bf_start, bf_pair, bf_fluid, fb_g, fb_w, push_norma
             g0 = fb_g[p, 0]
             g1 = fb_g[p, 1]
             g2 = fb_g[p, 2] if dim == 3 else 0.0
-            bf_g[q, 0] = g0
-            bf_g[q, 1] = g1
+            w = mass[f] * inv_rho0 / bvol[b]  # V_f / V_b
+            bg[q, 0] = w * g0
+            bg[q, 1] = w * g1
             if dim == 3:
-                bf_g[q, 2] = g2
+                bg[q, 2] = w * g2
             if edge:
                 h0 = g0
                 h1 = g1
@@ -206,14 +208,13 @@ def _bnd_setup_range(active, bf_start, bf_pair, bf_fluid, fb_g, fb_w, push_norma
                 h0 = d * n0
                 h1 = d * n1
                 h2 = d * n2
-            bf_gn[q, 0] = h0
-            bf_gn[q, 1] = h1
+            bgn[q, 0] = w * h0
+            bgn[q, 1] = w * h1
             fb_gn[p, 0] = h0
             fb_gn[p, 1] = h1
             if dim == 3:
-                bf_gn[q, 2] = h2
+                bgn[q, 2] = w * h2
                 fb_gn[p, 2] = h2
-            w = mass[f] * inv_rho0 / bvol[b]
             sr += w * (g0 * g0 + g1 * g1 + g2 * g2)
             sn += w * (h0 * h0 + h1 * h1 + h2 * h2)
         rho_b[b] = sd
@@ -222,10 +223,10 @@ def _bnd_setup_range(active, bf_start, bf_pair, bf_fluid, fb_g, fb_w, push_norma
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
-def _bnd_measure_range(active, divergence, v, bf_start, bf_fluid, bg, mass, inv_rho0, bvol, rho_b, alpha_b, clamp,
-                       dt, err, k, accumulate, kappa, start, stop):
+def _bnd_measure_range(active, divergence, v, bf_start, bf_fluid, bg, rho_b, alpha_b, clamp, dt, err, k, accumulate,
+                       kappa, start, stop):
     """The boundary particles' constraints: D rho_b / D t = sum_f V_f v_f . G_fb (the boundary is at rest;
-    bg holds the solve's V_b G_fb in boundary-major order, see :func:`_bnd_setup_range`), and the predicted
+    bg holds the solve's V_f G_fb in boundary-major order, see :func:`_bnd_setup_range`), and the predicted
     rho_b* / rho0 = rho_b / rho0 + dt D rho_b / D t; residuals and k as for the fluid. With ``accumulate``
     the k just applied is first added to kappa (the fluid's is, in the pressure apply). Only the active
     boundary particles' k, err and kappa are written: the passes read no others."""
@@ -240,13 +241,11 @@ def _bnd_measure_range(active, divergence, v, bf_start, bf_fluid, bg, mass, inv_
         s = 0.0
         for q in range(U(bf_start[b]), U(bf_start[b + 1])):
             p = ud * q
-            f = U(bf_fluid[q])
-            u = ud * f
+            u = ud * U(bf_fluid[q])
             d = vf[u] * gf[p] + vf[u + U(1)] * gf[p + U(1)]
             if dim == 3:
                 d += vf[u + U(2)] * gf[p + U(2)]
-            s += mass[f] * inv_rho0 * d
-        s /= bvol[b]
+            s += d
         if accumulate:
             kappa[b] += k[b]
         if divergence:
@@ -302,20 +301,22 @@ class DFSPH(ParticleSolver):
         super().compute_density(state, neighbors, params, factor=factor, rho=rho, alpha=alpha)
 
     def boundary_setup(self, state, params) -> None:
-        """One pass over the boundary particles next to the fluid (:func:`_bnd_setup_range`): the pairs'
-        gradients in boundary-major order, radial and projected onto the wall normal (and the projected
-        ones fluid-major), rho_b, alpha_b and alpha_bv."""
+        """One pass over the boundary particles next to the fluid (:func:`_bnd_setup_range`): the
+        constraints' gradients in boundary-major order, radial and projected onto the wall normal
+        (``bnd_g``, ``bnd_gn``; and the projected ones fluid-major), rho_b, alpha_b and alpha_bv."""
         b = self.boundary
         pr = self.pairs
         self.alpha_b = self.buf("alpha_b", b.n)
         self.alpha_bv = self.buf("alpha_bv", b.n)
-        fb_gn, bf_gn = pr.projection_buffers()
+        cap = pr.bf_pair.shape[0]  # the pairs' capacity (BoundaryPairs.take), so the buffers last
+        self.bnd_g = self.buf("bnd_g", cap, self.dim)
+        self.bnd_gn = self.buf("bnd_gn", cap, self.dim)
         self.rho_b[:] = b.self_density
         if pr.count:
             parallel.run(_bnd_setup_range, pr.active.shape[0], pr.active, pr.bf_start, pr.bf_pair, pr.bf_fluid,
                          pr.fb_g, pr.fb_w, b.push_normal, state.mass, 1.0 / params.rest_density, b.volume,
-                         b.self_density, 0.1 * self.lattice_gradient_sum(params), pr.bf_g, bf_gn, fb_gn,
-                         self.rho_b, self.alpha_b, self.alpha_bv)
+                         b.self_density, 0.1 * self.lattice_gradient_sum(params), self.bnd_g, self.bnd_gn,
+                         pr.projection_buffer(), self.rho_b, self.alpha_b, self.alpha_bv)
 
     # --- one solve: shared by the divergence and the density solve --------------------------------
     def _measure(self, divergence, state, neighbors, params, v, dt, err, k, err_b, k_b, accumulate=False,
@@ -336,9 +337,8 @@ class DFSPH(ParticleSolver):
             alpha_b = self.alpha_bv if divergence else self.alpha_b
             g = self._bnd_gradient(divergence)[1]
             bparts = parallel.run(_bnd_measure_range, self.pairs.active.shape[0], self.pairs.active, divergence, v,
-                                  self.pairs.bf_start, self.pairs.bf_fluid, g, state.mass,
-                                  1.0 / params.rest_density, b.volume, self.rho_b, alpha_b, clamp, dt, err_b, k_b,
-                                  accumulate, k_b if kappa_b is None else kappa_b)
+                                  self.pairs.bf_start, self.pairs.bf_fluid, g, self.rho_b, alpha_b, clamp, dt,
+                                  err_b, k_b, accumulate, k_b if kappa_b is None else kappa_b)
             self._bnd_err = _sum_max(bparts)
         else:
             err_b[:] = 0.0
@@ -347,11 +347,11 @@ class DFSPH(ParticleSolver):
         return total / max(n, 1), worst
 
     def _bnd_gradient(self, divergence):
-        """The boundary constraints' gradients, fluid-major (the pressure apply) and boundary-major (the
-        boundary passes): along the wall normal in the divergence solve, radial in the density solve
-        (module docstring)."""
+        """The boundary constraints' gradients, fluid-major (the pressure apply: V_b grad W_ib) and
+        boundary-major (the boundary residuals: V_f grad W_bf): along the wall normal in the divergence
+        solve, radial in the density solve (module docstring)."""
         pr = self.pairs
-        return (pr.fb_gn, pr.bf_gn) if divergence else (pr.fb_g, pr.bf_g)
+        return (pr.fb_gn, self.bnd_gn) if divergence else (pr.fb_g, self.bnd_g)
 
     def _apply(self, state, neighbors, v, k, kappa, k_b, dt, accumulate, divergence):
         pr = self.pairs
