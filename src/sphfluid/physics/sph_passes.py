@@ -75,7 +75,7 @@ def gather_neighbours(nc, row, nbrf, xf, vf, mass, rho, dim, xi0, xi1, xi2, vi0,
 # --- density, boundary sums, DFSPH factor ---------------------------------------------------
 
 def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, pairs, c_adh, rho, gb, bvisc, badh,
-                 bcount, ncount, alpha=None, pair_start=None, pidx=None, pf=None, den_min=0.0, pv=None, bsw=None):
+                 bcount, ncount, bsw, alpha=None, pair_start=None, pidx=None, pf=None, den_min=0.0, pv=None):
     """Fill rho, gb, bvisc, badh, bcount (boundary neighbours), ncount (all neighbours), and
     with ``alpha`` the DFSPH factor and the pair cache: pair p = pair_start[i] + t of particle
     i has neighbour pidx[p] and pf[p] = V_j grad W_ij (float32, (P, dim)). The iterations are
@@ -99,8 +99,6 @@ def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, 
         pf = np.zeros((1, x.shape[1]), dtype=np.float32)
     if pv is None:
         pv = np.zeros(1, dtype=np.float32)
-    if bsw is None or bsw.shape[0] != x.shape[0]:
-        bsw = np.empty(x.shape[0])
     while True:
         rec_idx, rec_w, rec_g, cap = pairs.records(parallel.threads(), x.shape[1])
         written = parallel.run_indexed(boundary_sums_range, x.shape[0], x, *boundary.args(), kern.h, kern.kind,
@@ -213,8 +211,6 @@ def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, want, den
             # floor: a particle whose only neighbours sit at the edge of the support would get an
             # unbounded factor from vanishing gradients (den_min: 1/10 of a full lattice's sum)
             alpha[i] = 1.0 / max(den, den_min)
-
-
 
 
 @nb.njit(inline="always", fastmath=True, cache=True)

@@ -188,11 +188,12 @@ def _bnd_setup_range(active, bf_start, bf_pair, bf_fluid, fb_g, fb_w, push_norma
         for q in range(bf_start[b], bf_start[b + 1]):
             p = bf_pair[q]
             f = bf_fluid[q]
-            sd += mass[f] * inv_rho0 * fb_w[p]
+            vol_f = mass[f] * inv_rho0  # V_f
+            sd += vol_f * fb_w[p]
             g0 = fb_g[p, 0]
             g1 = fb_g[p, 1]
             g2 = fb_g[p, 2] if dim == 3 else 0.0
-            w = mass[f] * inv_rho0 / bvol[b]  # V_f / V_b
+            w = vol_f / bvol[b]  # V_f / V_b
             bg[q, 0] = w * g0
             bg[q, 1] = w * g1
             if dim == 3:
@@ -332,7 +333,6 @@ class DFSPH(ParticleSolver):
                                  self.pair_start, self.pidx, self.pf, self.gb, self.alpha, clamp, dt, err, k,
                                  self.dim_tag)
         total, worst = _sum_max(parts)
-        b = self.boundary
         if self.pairs.count:
             alpha_b = self.alpha_bv if divergence else self.alpha_b
             g = self._bnd_gradient(divergence)[1]

@@ -266,15 +266,15 @@ class ParticleSolver(Solver):
             self.pidx, self.pf, self.pv = self._work["pidx"], self._work["pf"], self._work["pv"]
             density_pass(state.x, state.mass, neighbors.nbr, neighbors.nbr_count, self.period, kern,
                          params.rest_density, b, self.pairs, c_adh if beta > 0 else 0.0, rho, self.gb, self.bvisc,
-                         self.badh, self.bcount, self.ncount, self.alpha, self.pair_start, self.pidx, self.pf,
-                         0.1 * self.lattice_gradient_sum(params), self.pv, self.buf("bsw", n))
+                         self.badh, self.bcount, self.ncount, self.buf("bsw", n), self.alpha, self.pair_start,
+                         self.pidx, self.pf, 0.1 * self.lattice_gradient_sum(params), self.pv)
             # the viscous pair weights hold for these positions (until the state's step changes)
             self._pv_for = (state.x, state.step)
         else:
             self._pv_for = None
             density_pass(state.x, state.mass, neighbors.nbr, neighbors.nbr_count, self.period, kern,
                          params.rest_density, b, self.pairs, c_adh if beta > 0 else 0.0, rho, self.gb, self.bvisc,
-                         self.badh, self.bcount, self.ncount, bsw=self.buf("bsw", n))
+                         self.badh, self.bcount, self.ncount, self.buf("bsw", n))
         # the boundary particles' own densities (their pressure, boundary/akinci2012.py); the pairs
         # were recorded by the density pass
         self.rho_b = self.buf("rho_b", b.n)
