@@ -8,7 +8,6 @@ the real process's exit code and stderr.
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys

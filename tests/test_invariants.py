@@ -13,7 +13,7 @@ import pytest
 
 import sphfluid
 from sphfluid.kernels import Kernels
-from sphfluid.neighbors import BruteForceNeighbors, NeighborGrid
+from sphfluid.neighbors import NeighborGrid
 from sphfluid.physics.density import density_poly6_linear_eos
 from sphfluid.physics.forces import muller_accelerations
 

@@ -19,7 +19,7 @@ Units are SI. Viscosity is the *dynamic* viscosity mu (Pa s), as in Mueller et a
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any, Iterable, Iterator
 
 ALL_SOLVERS = "*"
