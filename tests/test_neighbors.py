@@ -253,6 +253,40 @@ def test_threaded_cloud_matches_all_pairs(dim, rng):
     assert_same_neighbours(got, brute_force_neighbors(x, h), x, h)
 
 
+@pytest.mark.parametrize("dim", (2, 3))
+def test_lists_are_the_same_arrays_for_any_thread_count(dim, rng):
+    """Each pair is tested once, from its lower slot, and written into both lists; a pair across two
+    threads' ranges is found from both sides (neighbors._build_lists). Whatever the ranges, every
+    list must hold each neighbour once, in increasing slot order: the same arrays for 1, 2 and 3
+    threads (parallel.py's bitwise promise). A dense clump makes the ranges split cells full of
+    pairs, and the counts catch a neighbour written twice (a set would not)."""
+    from sphfluid import parallel
+
+    n = 3000
+    x = rng.uniform(0.0, 1.0, size=(n, dim))
+    x[: n // 3] = 0.5 + rng.uniform(-0.08, 0.08, size=(n // 3, dim))
+    h = 0.06 if dim == 2 else 0.12
+    want = brute_force_neighbors(x, h)
+    tables = []
+    before = parallel.threads()
+    try:
+        for threads in (1, 2, 3):
+            parallel.set_threads(threads)
+            g = NeighborGrid(np.zeros(dim), np.ones(dim), h)
+            g.update(x)
+            slot = np.argsort(g.order)  # the sorted slot of each particle
+            for i in range(n):
+                row = g.nbr[i, : g.nbr_count[i]]
+                assert np.all(np.diff(slot[row]) > 0), (threads, i)  # increasing: no neighbour twice
+                assert set(row.tolist()) == want[i], (threads, i)
+            tables.append([g.nbr[i, : g.nbr_count[i]].copy() for i in range(n)])
+    finally:
+        parallel.set_threads(before)
+    for other in tables[1:]:
+        for a, b in zip(tables[0], other):
+            np.testing.assert_array_equal(a, b)
+
+
 def test_regrid_after_particles_move(rng):
     """The cached tables are rebuilt, not appended to, on each update."""
     g = NeighborGrid(np.zeros(2), np.ones(2), 0.1)

@@ -11,7 +11,8 @@ are always valid indices (no bounds checks in the hot loop). Per step:
 3. neighbour lists: for each particle, the particles of the 3^dim surrounding cells
    closer than h, cached in a fixed-width table (``nbr``, ``nbr_count``) that the
    density and force passes both read, so nobody searches twice (as the thesis cached
-   each particle's neighbours). The width grows if a particle ever has more.
+   each particle's neighbours). The width grows if a particle ever has more. Each pair
+   is tested once, from its lower slot in the sorted order, and written into both lists.
 
 The sort order doubles as a spatial reordering of the particles (``order``) that the
 simulation applies every few steps for cache locality.
@@ -115,6 +116,34 @@ def row_span(o, c, f0, f1, f2, cell, reach):
 
 
 # no fastmath: the r^2 < h^2 test must round exactly as the brute-force reference does
+@nb.njit(inline="always", cache=True)
+def _scan_row(x0, x1, x2, xsf, h2, cell_particles, nbrf, row, cnt, last, t0, t1, slots, dim):
+    """Test the candidate slots [t0, t1) against the particle at (x0, x1, x2) and append the ones closer
+    than h to its row (``slots``: their slots beside them, or None); returns the new count.
+
+    Branch-free compaction: every candidate is written to the next free slot and only a neighbour
+    advances it (so a row is trusted only with a slot to spare: a full one may end in a rejected
+    candidate, and the caller rebuilds wider). The r < h test is taken at random in a disordered
+    flow, and a branch on it is often mispredicted: measured, one thread, 3D dam break with 64k
+    particles at t = 0.5 s, 50 against 33 ms; 2D 10k at t = 0.6 s, 2.4 against 1.5 ms (on the first
+    steps' lattice the branch predicts well: 1.2-1.3 against 1.5 ms)."""
+    ud = U(dim)
+    for t in range(U(t0), U(t1)):
+        u = ud * t
+        d0 = x0 - xsf[u]
+        d1 = x1 - xsf[u + U(1)]
+        r2 = d0 * d0 + d1 * d1
+        if dim == 3:
+            d2 = x2 - xsf[u + U(2)]
+            r2 += d2 * d2
+        k = min(cnt, last)
+        nbrf[row + U(k)] = cell_particles[t]
+        if slots is not None:
+            slots[k] = t
+        cnt += r2 < h2
+    return cnt
+
+
 @nb.njit(nogil=True, cache=True)
 def _build_lists(xs, xsf, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbrf, nbr_count, dim_tag, lo,
                  cell, dims_inner, start, stop):
@@ -122,64 +151,97 @@ def _build_lists(xs, xsf, h2, cell_id, cell_start, cell_particles, row_offsets, 
 
     ``xs`` holds the positions in cell order (xs[s] = x[cell_particles[s]]), and the three
     cells (cx-1, cx, cx+1) of one row are adjacent in the x-fastest cell numbering, so
-    each row's candidates are one contiguous slot range: 3 (2D) or 9 (3D) streaming
-    loops instead of 9 or 27 scattered ones.
+    each row's candidates are one contiguous slot range.
+
+    Each pair is tested once, from its lower slot: a particle scans only the candidates above
+    its own slot (the rest of its cell's row and the 4 rows above it in 3D, 1 in 2D), appends
+    the neighbours it finds to its own list and itself to theirs. Its lower neighbours are
+    already in its list by then, as the slots are taken in order. A pair whose lower slot
+    belongs to another thread's range is found from both sides (the first cell layers of a
+    range scan their lower rows for slots below it first), so no thread writes another's rows.
+    Every list comes out in increasing slot order, whatever the thread count (parallel.py's
+    bitwise promise). Measured against the search of every particle's 9 rows (the state of the
+    DFSPH bench at t = 0.8 s, 64k particles, two threads, minimum of 15, three alternations):
+    9.1-9.6 against 10.2-10.6 ms; the library's 3D dam break (12k) 1.86 against 2.25-2.29 ms;
+    2D (5000) 0.20-0.21 against 0.22 ms. The halved scan does not halve the time: the writes into
+    the neighbours' rows and counts are scattered.
 
     In 3D the rows, and the end cells of a row, that lie farther than h from the particle are
     skipped (its offsets in its cell from ``lo``, ``cell`` and ``dims_inner`` as in :func:`_sort`;
     row o is (dy, dz) = (o // 3 - 1, o % 3 - 1), NeighborGrid checks the numbering): about 24 %
-    fewer candidates for particles spread evenly over their cells, and the same lists in the
-    same order, since a skipped cell holds no neighbour. Measured on one thread, the same
-    process, alternated: 3D dam break, 50k particles, 28.2 -> 24.6 ms. In 2D, where it saves
-    ~10 % of the candidates, it was 17 % slower, and is not used.
+    fewer candidates for particles spread evenly over their cells, and the same lists, since a
+    skipped cell holds no neighbour. (In 2D, where it saves ~10 % of the candidates, it was 17 %
+    slower, and is not used.)
     """
     dim = dim_tag.ndim  # a compile-time constant: see NeighborGrid.dim_tag
     last = nbr.shape[1] - 1
-    n_rows = row_offsets.shape[0]
     reach = h2 * (1.0 + 1e-9)  # a cell at least this far (squared) holds no neighbour; the margin covers round-off
     inv_cell = 1.0 / cell
-    # the candidate loop indexes flat views with unsigned integers (sphfluid/indexing.py)
-    ud = U(dim)  # xsf, nbrf: flat views of xs and nbr
-    width = U(nbr.shape[1])
-    worst = 0
+    width = U(nbr.shape[1])  # nbrf: a flat view of nbr, indexed with unsigned integers (sphfluid/indexing.py)
+    slots = np.empty(nbr.shape[1], dtype=np.int64)  # the slots of a particle's upper neighbours
+    # the rows below the particle's cell row and above it, each in increasing cell order
+    if dim == 3:
+        lower = (0, 3, 6, 1)
+        upper = (7, 2, 5, 8)
+        centre = 4
+        sides = 4
+    else:
+        lower = (0, 0, 0, 0)
+        upper = (2, 2, 2, 2)
+        centre = 1
+        sides = 1
+    for s in range(start, stop):
+        nbr_count[cell_particles[s]] = 0
+    # the pairs whose lower slot lies below this range
     for s in range(start, stop):
         i = cell_particles[s]
-        us = U(s)
-        row = U(i) * width
         ci = cell_id[i]
+        if cell_start[ci + row_offsets[lower[0]] - 1] >= start:
+            break  # the lowest candidate is in this range, and so for every later slot (the cells ascend)
         x0 = xs[s, 0]
         x1 = xs[s, 1]
         x2 = xs[s, 2] if dim == 3 else 0.0
         f0, f1, f2 = cell_offsets(x0, x1, x2, lo, cell, inv_cell, dims_inner) if dim == 3 else (0.0, 0.0, 0.0)
         cnt = 0
-        for o in range(n_rows):
+        for r in range(sides + 1):
+            o = lower[r] if r < sides else centre
             c = ci + row_offsets[o]
             first = c - 1
             end = c + 2
             if dim == 3:
                 first, end = row_span(o, c, f0, f1, f2, cell, reach)
-            for t in range(U(cell_start[first]), U(cell_start[end])):
-                if t == us:
-                    continue
-                u = ud * t
-                d0 = x0 - xsf[u]
-                d1 = x1 - xsf[u + U(1)]
-                r2 = d0 * d0 + d1 * d1
-                if dim == 3:
-                    d2 = x2 - xsf[u + U(2)]
-                    r2 += d2 * d2
-                # branch-free compaction: every candidate is written to the next free slot and
-                # only a neighbour advances it (so a row is trusted only with a slot to spare:
-                # a full one may end in a rejected candidate, and the caller rebuilds wider). The r < h test is taken at random in a disordered
-                # flow, and a branch on it is often mispredicted: measured, one thread, 3D dam
-                # break with 64k particles at t = 0.5 s, 50 against 33 ms; 2D 10k at t = 0.6 s,
-                # 2.4 against 1.5 ms (on the first steps' lattice the branch predicts well:
-                # 1.2-1.3 against 1.5 ms)
-                nbrf[row + U(min(cnt, last))] = cell_particles[t]
-                cnt += r2 < h2
+            cnt = _scan_row(x0, x1, x2, xsf, h2, cell_particles, nbrf, U(i) * width, cnt, last, cell_start[first],
+                            min(cell_start[end], start), None, dim)
         nbr_count[i] = cnt
-        if cnt > worst:
-            worst = cnt
+    for s in range(start, stop):
+        i = cell_particles[s]
+        ci = cell_id[i]
+        x0 = xs[s, 0]
+        x1 = xs[s, 1]
+        x2 = xs[s, 2] if dim == 3 else 0.0
+        f0, f1, f2 = cell_offsets(x0, x1, x2, lo, cell, inv_cell, dims_inner) if dim == 3 else (0.0, 0.0, 0.0)
+        below = nbr_count[i]
+        cnt = below
+        for r in range(sides + 1):
+            o = centre if r == 0 else upper[r - 1]
+            c = ci + row_offsets[o]
+            first = c - 1
+            end = c + 2
+            if dim == 3:
+                first, end = row_span(o, c, f0, f1, f2, cell, reach)
+            cnt = _scan_row(x0, x1, x2, xsf, h2, cell_particles, nbrf, U(i) * width, cnt, last,
+                            s + 1 if r == 0 else cell_start[first], cell_start[end], slots, dim)
+        nbr_count[i] = cnt
+        for a in range(below, min(cnt, last + 1)):
+            t = slots[a]
+            if t < stop:  # else the other range's particle, which finds the pair itself
+                j = cell_particles[t]
+                m = nbr_count[j]
+                nbrf[U(j) * width + U(min(m, last))] = i
+                nbr_count[j] = m + 1
+    worst = 0
+    for s in range(start, stop):
+        worst = max(worst, nbr_count[cell_particles[s]])
     return worst
 
 
@@ -260,7 +322,9 @@ class NeighborGrid:
         ``kernel(xs, xs_flat, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_flat,
         nbr_count, dim_tag, lo, cell, dims_inner, *extra, start, stop)`` (``xs_flat``, ``nbr_flat``:
         flat views of xs and nbr; ``dim_tag``: see ``__init__``; the last three for
-        :func:`cell_offsets`) must fill the lists exactly as ``_build_lists`` does and return
+        :func:`cell_offsets`) must fill the lists with the neighbours ``_build_lists`` finds (in
+        an order of its own: the fused kernels of physics/density.py scan all 3^dim cells of
+        each particle, row by row), the same whatever the thread count, and return
         the largest neighbour count first (alone or as the first item of a tuple); a solver uses
         this to fuse its first neighbour pass (e.g. density) into the search. Returns the
         per-thread results of the final (non-overflowing) pass.
