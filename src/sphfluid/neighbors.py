@@ -160,11 +160,12 @@ def _build_lists(xs, xsf, h2, cell_id, cell_start, cell_particles, row_offsets, 
     belongs to another thread's range is found from both sides (the first cell layers of a
     range scan their lower rows for slots below it first), so no thread writes another's rows.
     Every list comes out in increasing slot order, whatever the thread count (parallel.py's
-    bitwise promise). Measured against the search of every particle's 9 rows (the state of the
-    DFSPH bench at t = 0.8 s, 64k particles, two threads, minimum of 15, three alternations):
-    9.1-9.6 against 10.2-10.6 ms; the library's 3D dam break (12k) 1.86 against 2.25-2.29 ms;
-    2D (5000) 0.20-0.21 against 0.22 ms. The halved scan does not halve the time: the writes into
-    the neighbours' rows and counts are scattered.
+    bitwise promise). Measured against the search of every particle's 9 rows (two threads, the
+    same process, minimum of 20, three alternations): the DFSPH bench's state at t = 0.8 s (64k
+    particles) 8.5-8.9 against 9.8-10.1 ms; the library's 3D dam break (12k) 1.98-2.03 against
+    2.46-2.48 ms; 2D (5000) 0.24 either way (in 2D the old lists were in slot order already).
+    The halved scan does not halve the time: the writes into the neighbours' rows and counts are
+    scattered.
 
     In 3D the rows, and the end cells of a row, that lie farther than h from the particle are
     skipped (its offsets in its cell from ``lo``, ``cell`` and ``dims_inner`` as in :func:`_sort`;
