@@ -115,6 +115,15 @@ def row_span(o, c, f0, f1, f2, cell, reach):
     return first, end
 
 
+@nb.njit(inline="always", cache=True)
+def _row_cells(o, ci, row_offsets, f0, f1, f2, cell, reach, dim):
+    """(first, end): the cells of row o around cell ci that the search reads (3D: :func:`row_span`)."""
+    c = ci + row_offsets[o]
+    if dim == 3:
+        return row_span(o, c, f0, f1, f2, cell, reach)
+    return c - 1, c + 2
+
+
 # no fastmath: the r^2 < h^2 test must round exactly as the brute-force reference does
 @nb.njit(inline="always", cache=True)
 def _scan_row(x0, x1, x2, xsf, h2, cell_particles, nbrf, row, cnt, last, t0, t1, slots, dim):
@@ -191,6 +200,7 @@ def _build_lists(xs, xsf, h2, cell_id, cell_start, cell_particles, row_offsets, 
         upper = (2, 2, 2, 2)
         centre = 1
         sides = 1
+    worst = 0
     for s in range(start, stop):
         nbr_count[cell_particles[s]] = 0
     # the pairs whose lower slot lies below this range
@@ -205,12 +215,7 @@ def _build_lists(xs, xsf, h2, cell_id, cell_start, cell_particles, row_offsets, 
         f0, f1, f2 = cell_offsets(x0, x1, x2, lo, cell, inv_cell, dims_inner) if dim == 3 else (0.0, 0.0, 0.0)
         cnt = 0
         for r in range(sides + 1):
-            o = lower[r] if r < sides else centre
-            c = ci + row_offsets[o]
-            first = c - 1
-            end = c + 2
-            if dim == 3:
-                first, end = row_span(o, c, f0, f1, f2, cell, reach)
+            first, end = _row_cells(lower[r] if r < sides else centre, ci, row_offsets, f0, f1, f2, cell, reach, dim)
             cnt = _scan_row(x0, x1, x2, xsf, h2, cell_particles, nbrf, U(i) * width, cnt, last, cell_start[first],
                             min(cell_start[end], start), None, dim)
         nbr_count[i] = cnt
@@ -224,15 +229,12 @@ def _build_lists(xs, xsf, h2, cell_id, cell_start, cell_particles, row_offsets, 
         below = nbr_count[i]
         cnt = below
         for r in range(sides + 1):
-            o = centre if r == 0 else upper[r - 1]
-            c = ci + row_offsets[o]
-            first = c - 1
-            end = c + 2
-            if dim == 3:
-                first, end = row_span(o, c, f0, f1, f2, cell, reach)
+            first, end = _row_cells(centre if r == 0 else upper[r - 1], ci, row_offsets, f0, f1, f2, cell, reach,
+                                    dim)
             cnt = _scan_row(x0, x1, x2, xsf, h2, cell_particles, nbrf, U(i) * width, cnt, last,
                             s + 1 if r == 0 else cell_start[first], cell_start[end], slots, dim)
-        nbr_count[i] = cnt
+        nbr_count[i] = cnt  # final: its lower neighbours wrote themselves in before, the upper ones are found
+        worst = max(worst, cnt)
         for a in range(below, min(cnt, last + 1)):
             t = slots[a]
             if t < stop:  # else the other range's particle, which finds the pair itself
@@ -240,9 +242,6 @@ def _build_lists(xs, xsf, h2, cell_id, cell_start, cell_particles, row_offsets, 
                 m = nbr_count[j]
                 nbrf[U(j) * width + U(min(m, last))] = i
                 nbr_count[j] = m + 1
-    worst = 0
-    for s in range(start, stop):
-        worst = max(worst, nbr_count[cell_particles[s]])
     return worst
 
 
