@@ -400,6 +400,11 @@ def cmd_resume(args) -> int:
         raise CliError(str(exc.path), "checkpoint", exc.reason) from None
     except (OSError, MemoryError) as exc:
         raise CliError(str(path), "checkpoint", f"cannot be read: {exc}") from None
+    except SceneError:
+        raise
+    except (KeyError, TypeError, ValueError, IndexError) as exc:  # a record that read() let through
+        raise CliError(str(path / _checkpoint.CHECKPOINT_FILE), "checkpoint",
+                       f"does not fit this sphfluid ({type(exc).__name__}: {' '.join(str(exc).split())})") from None
     sim, plan = resumption.sim, resumption.plan
     summary_status = _run._summary_status(resumption.folder)
     if summary_status == _run.UNSTABLE:

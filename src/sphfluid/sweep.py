@@ -163,9 +163,16 @@ def from_dict(table: dict, source: str = "<sweep>", base_dir: Path | None = None
     for k in table:
         if k not in TOP_KEYS:
             _fail(src, k, f"unknown key; allowed: {', '.join(sorted(TOP_KEYS))}")
-    name = table.get("name", default_name)
-    if not isinstance(name, str) or not name or "/" in name:
-        _fail(src, "name", f"must be a non-empty string without '/', got {name!r}")
+    from . import safenames  # noqa: PLC0415
+
+    if "name" in table:  # it names the results folder (./sweep-NAME): nothing in it may lead elsewhere
+        name = table["name"]
+        if not isinstance(name, str):
+            _fail(src, "name", f"must be a string, got {name!r}")
+        if (why := safenames.problem(name)) is not None:
+            _fail(src, "name", why)
+    else:
+        name = safenames.slug(default_name, fallback="sweep")
 
     # base scene
     scene_ref = table.get("scene", _scenes.DEFAULT_SCENE)
@@ -406,7 +413,13 @@ def run_sweep(path, scheduler=None, workers: int = 2, out=None, quiet: bool = Fa
     (default ``./sweep-NAME``).
     """
     sweep = path if isinstance(path, Sweep) else load(path)
-    out = ensure_dir(Path(out) if out is not None else Path.cwd() / f"sweep-{sweep.name}")
+    if out is None:
+        from . import safenames  # noqa: PLC0415
+
+        out = Path.cwd() / f"sweep-{safenames.slug(sweep.name, fallback='sweep')}"
+        if not safenames.inside(out, Path.cwd()):
+            raise SweepError(sweep.source, "name", f"{sweep.name!r} would put the results outside {Path.cwd()}")
+    out = ensure_dir(Path(out))
     ensure_dir(out / "cases")
     with atomic_file(out / "sweep.json") as tmp:
         tmp.write_text(json.dumps({"name": sweep.name, "source": sweep.source, "sweep": sweep.raw,

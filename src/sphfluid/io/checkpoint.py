@@ -43,6 +43,8 @@ import contextlib
 import datetime as _dt
 import json
 import os
+import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -202,34 +204,88 @@ def write(ck: Checkpoint, path: str | Path) -> Path:
     return path
 
 
+#: meta entries every reader relies on (written by :func:`capture` since version 1)
+_META_KEYS = ("format", "version", "solver", "dim", "particles", "fields", "parameters", "built_rest_density")
+
+
 def read(path: str | Path) -> Checkpoint:
-    """Load a checkpoint; CheckpointError if it is missing, unreadable or of another format."""
+    """Load a checkpoint; CheckpointError (one line: what is wrong) if it is missing, not an
+    .npz archive, truncated or damaged, of another format or version, or lacks an entry."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(path, "no checkpoint here")
     try:
-        with np.load(path, allow_pickle=False) as z:
-            meta = json.loads(str(z["meta"][()]))
-            if meta.get("format") != FORMAT:
-                raise CheckpointError(path, f"not a sphfluid checkpoint (format {meta.get('format')!r})")
-            if int(meta.get("version", -1)) > VERSION:
-                raise CheckpointError(path, f"checkpoint version {meta.get('version')} is newer than this "
-                                            f"sphfluid reads ({VERSION}); update sphfluid")
-            fields = {name: z[_FIELD_PREFIX + name] for name in meta["fields"]}
-            keys = z["rng/legacy_keys"] if "rng/legacy_keys" in z.files else None
-            solver_state = {name: z[_SOLVER_PREFIX + name] for name in meta.get("solver_state", [])}
-            ck = Checkpoint(time=float(z["time"][()]), step=int(z["step"][()]), fields=fields,
-                            scene_toml=str(z["scene"][()]), meta=meta, legacy_rng_keys=keys,
+        size = path.stat().st_size
+        with open(path, "rb") as fh:
+            magic = fh.read(4)
+    except OSError as exc:
+        raise CheckpointError(path, f"cannot be read: {exc.strerror or exc}") from None
+    if magic != b"PK\x03\x04":  # every .npz is a zip archive, which starts with a local file header
+        what = "an empty file" if size == 0 else f"{size} bytes that are not an .npz archive"
+        raise CheckpointError(path, f"not a sphfluid checkpoint ({what})")
+    try:
+        z = np.load(path, allow_pickle=False)
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
+        raise CheckpointError(path, f"truncated or damaged: the .npz archive is incomplete ({size} bytes; "
+                                    f"{_one_line(exc)})") from None
+    with z:
+        def entry(name: str) -> np.ndarray:
+            if name not in z.files:
+                raise CheckpointError(path, f"missing entry {name!r} (not a complete sphfluid checkpoint)")
+            try:
+                return z[name]
+            except (zipfile.BadZipFile, zlib.error, ValueError, OSError, EOFError) as exc:
+                raise CheckpointError(path, f"entry {name!r} is damaged ({_one_line(exc)})") from None
+
+        try:
+            meta = json.loads(str(entry("meta")[()]))
+        except (json.JSONDecodeError, TypeError, IndexError) as exc:
+            raise CheckpointError(path, f"entry 'meta' is not the JSON record of a checkpoint ({_one_line(exc)})") \
+                from None
+        if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+            found = meta.get("format") if isinstance(meta, dict) else type(meta).__name__
+            raise CheckpointError(path, f"not a sphfluid checkpoint (format {found!r})")
+        version = meta.get("version")
+        if isinstance(version, bool) or not isinstance(version, int):
+            raise CheckpointError(path, f"checkpoint version {version!r} is not a whole number")
+        if version > VERSION:
+            raise CheckpointError(path, f"checkpoint version {version} is newer than this sphfluid reads "
+                                        f"({VERSION}); update sphfluid")
+        if version < 1:
+            raise CheckpointError(path, f"checkpoint version {version} is not one this sphfluid reads ({VERSION})")
+        missing = [k for k in _META_KEYS if k not in meta]
+        if missing:
+            raise CheckpointError(path, f"the checkpoint's record lacks {', '.join(missing)}")
+        names = meta["fields"]
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            raise CheckpointError(path, f"the checkpoint's field list is not a list of names ({names!r})")
+        fields = {name: entry(_FIELD_PREFIX + name) for name in names}
+        keys = entry("rng/legacy_keys") if "rng/legacy_keys" in z.files else None
+        solver_state = {name: entry(_SOLVER_PREFIX + name) for name in meta.get("solver_state", [])}
+        try:
+            ck = Checkpoint(time=float(entry("time")[()]), step=int(entry("step")[()]), fields=fields,
+                            scene_toml=str(entry("scene")[()]), meta=meta, legacy_rng_keys=keys,
                             solver_state=solver_state, path=path)
-    except CheckpointError:
-        raise
-    except (OSError, ValueError, KeyError, EOFError, json.JSONDecodeError) as exc:
-        raise CheckpointError(path, f"cannot be read ({type(exc).__name__}: {exc})") from None
-    n = int(meta["particles"])
+        except (TypeError, ValueError, IndexError) as exc:
+            raise CheckpointError(path, f"time, step or scene has the wrong type ({_one_line(exc)})") from None
+    try:
+        n, dim = int(meta["particles"]), int(meta["dim"])
+    except (TypeError, ValueError):
+        raise CheckpointError(path, "the particle count or dimension in the record is not a number") from None
     for name, arr in ck.fields.items():
         if arr.shape[:1] != (n,):
             raise CheckpointError(path, f"field {name!r} has shape {arr.shape}, expected {n} rows")
+    for name in ("x", "v"):
+        if name in ck.fields and (ck.fields[name].shape[1:] != (dim,) or ck.fields[name].dtype.kind != "f"):
+            raise CheckpointError(path, f"field {name!r} has shape {ck.fields[name].shape} and dtype "
+                                        f"{ck.fields[name].dtype}, expected ({n}, {dim}) floats")
     return ck
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception as ``Type: message`` on one line (numpy's messages can span several)."""
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
 # --- restore --------------------------------------------------------------------------

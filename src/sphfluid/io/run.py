@@ -49,6 +49,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from .. import safenames as _safenames
 from ..guard import UnstableSimulation
 from ..logs import RUN_LOG_FILE, get_logger, run_log
 from . import checkpoint as _checkpoint
@@ -106,7 +107,9 @@ class RunResult:
 def default_run_dir(scene_name: str, dim: int, root: str | Path = "runs", now: _dt.datetime | None = None) -> Path:
     """``root/<scene>-<dim>d-<YYYYmmdd-HHMMSS>``, with ``-2``, ``-3``... if that folder exists."""
     stamp = (now or _dt.datetime.now()).strftime("%Y%m%d-%H%M%S")
-    base = Path(root) / f"{scene_name}-{dim}d-{stamp}"
+    base = Path(root) / f"{_safenames.slug(scene_name)}-{dim}d-{stamp}"
+    if not _safenames.inside(base, root):  # a slug has no separators or '..'; this guards the rule itself
+        raise RunFolderError(base, f"the scene name {scene_name!r} would put the run folder outside {root}")
     path, k = base, 1
     while path.exists():
         k += 1

@@ -48,6 +48,7 @@ import numpy as np
 import tomli_w
 
 from .. import params as P
+from .. import safenames as _safenames
 from .. import solvers
 from ..boundary.geometry import Geometry
 
@@ -182,6 +183,11 @@ def from_dict(table: dict, source: str = "<dict>", default_name: str = "scene") 
     if isinstance(dim, bool) or not isinstance(dim, int) or dim not in (2, 3):
         raise SceneError(source, "dimension", f"must be 2 or 3, got {dim!r}")
     name = v.string(table, "name", default_name)
+    if "name" in table:  # it names the run folder: nothing in it may lead out of the run root
+        if (why := _safenames.problem(name)) is not None:
+            raise SceneError(source, "name", why)
+    else:
+        name = _safenames.slug(default_name)
     description = v.string(table, "description", "")
     solver = v.string(table, "solver", solvers.DEFAULT)
     if solver not in solvers.names():

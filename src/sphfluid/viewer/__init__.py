@@ -50,6 +50,55 @@ def _require() -> None:
         raise ViewerUnavailable(f"the viewer needs {', '.join(missing)}; {INSTALL_HINT}")
 
 
+def display_problem(environ=None, platform: str | None = None) -> str | None:
+    """Why no window can open here (no display to draw on), or None; checked before GLFW starts.
+
+    On Linux and the BSDs a window needs DISPLAY (X11) or WAYLAND_DISPLAY; a local X display
+    (``:N``) also needs its server's socket to accept a connection. macOS and Windows always
+    have one.
+    """
+    import os  # noqa: PLC0415
+    import sys  # noqa: PLC0415
+
+    environ = os.environ if environ is None else environ
+    platform = sys.platform if platform is None else platform
+    if platform in ("win32", "darwin"):
+        return None
+    if environ.get("WAYLAND_DISPLAY"):
+        return None
+    display = environ.get("DISPLAY", "")
+    if not display:
+        return "no display (DISPLAY and WAYLAND_DISPLAY are unset)"
+    if display.startswith(":") and not _x_server_answers(display):
+        return f"no display (nothing answers on DISPLAY={display})"
+    return None
+
+
+def _x_server_answers(display: str) -> bool:
+    """True if the X server of a local display ``:N[.S]`` accepts a connection on its socket."""
+    import socket  # noqa: PLC0415
+
+    number = display[1:].split(".")[0]
+    if not number.isdigit():
+        return True  # not a form we know how to probe: let GLFW decide
+    for address in (f"\0/tmp/.X11-unix/X{number}", f"/tmp/.X11-unix/X{number}"):
+        with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as sock:
+            sock.settimeout(1.0)
+            try:
+                sock.connect(address)
+                return True
+            except OSError:
+                continue
+    return False
+
+
+def no_display_message(reason: str, scene: str = "dam-break") -> str:
+    """The one line `sphfluid view` prints when there is no display: why, and what to run instead."""
+    return (f"sphfluid: error: view: {reason}; run headless and get a video instead: "
+            f"sphfluid run {scene} --format mp4, or open the viewer in a virtual display: "
+            f"xvfb-run -a sphfluid view {scene}")
+
+
 def run_viewer(scene: str = "dam-break", dim: int | None = None, solver: str | None = None,
                sets: Sequence[str] | None = None, benchmark_frames: int = 0, substeps: int | None = None,
                **options) -> int:
@@ -102,6 +151,10 @@ def run_from_args(args: argparse.Namespace) -> int:
     from ..params import ParameterError  # noqa: PLC0415
     from ..scenes import SceneError  # noqa: PLC0415
 
+    reason = display_problem()
+    if reason is not None:
+        print(no_display_message(reason, args.scene), file=sys.stderr)
+        return 2
     try:
         return run_viewer(args.scene, args.dim, args.solver, args.sets, args.benchmark_frames, args.substeps,
                           paused=args.paused, exit_after_frames=args.exit_after_frames,
@@ -110,14 +163,14 @@ def run_from_args(args: argparse.Namespace) -> int:
                           window_size=tuple(args.window_size), window_screenshot=args.window_screenshot,
                           output_dir=args.output_dir)
     except ViewerUnavailable as exc:
-        print(f"sphfluid view: {exc}", file=sys.stderr)
+        print(f"sphfluid: error: view: {exc}", file=sys.stderr)
         return 2
     except (SceneError, ParameterError, KeyError, ValueError) as exc:
-        print(f"sphfluid view: {exc}", file=sys.stderr)
+        print(f"sphfluid: error: {exc}", file=sys.stderr)
         return 2
-    except RuntimeError as exc:  # GLFW/OpenGL could not open a window (no usable display)
-        print(f"sphfluid view: cannot open a window ({window_error_hint(exc)})", file=sys.stderr)
-        return 1
+    except RuntimeError as exc:  # GLFW/OpenGL could not open a window (a display that does not work)
+        print(no_display_message(f"cannot open a window ({window_error_hint(exc)})", args.scene), file=sys.stderr)
+        return 2
 
 
 def window_error_hint(exc: BaseException) -> str:
@@ -127,7 +180,7 @@ def window_error_hint(exc: BaseException) -> str:
     text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
     where = f"DISPLAY={display}" if display else "no DISPLAY set"
-    return f"{where}: {text}; headless runs work without one: sphfluid run SCENE"
+    return f"{where}: {text}"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -136,5 +189,5 @@ def main(argv: Sequence[str] | None = None) -> int:
     return run_from_args(parser.parse_args(argv))
 
 
-__all__ = ["window_error_hint", "run_viewer", "main", "add_view_arguments", "run_from_args", "available", "missing_modules",
+__all__ = ["display_problem", "no_display_message", "window_error_hint", "run_viewer", "main", "add_view_arguments", "run_from_args", "available", "missing_modules",
            "ViewerUnavailable"]
