@@ -40,6 +40,7 @@ from pathlib import Path
 from . import __version__
 from . import logs as _logs
 from . import params as _params
+from . import preflight as _preflight
 from . import scenes as _scenes
 from . import solvers as _solvers
 from .io import checkpoint as _checkpoint
@@ -158,6 +159,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help=f"frame format, repeatable ({', '.join(_formats.names())}; default: the scene's "
                           "[output] formats)")
     _add_checkpoint_and_log_arguments(run, defaults=True)
+    run.add_argument("--dry-run", action="store_true",
+                     help="print the pre-flight estimate (particles, memory, disk per frame, steps) and exit "
+                          "without running")
     run.add_argument("--no-progress", action="store_true", help="no progress bar (it is off anyway when "
                                                                 "stderr is not a terminal)")
     run.add_argument("--quiet", "-q", action="store_true",
@@ -357,19 +361,36 @@ def _build_simulation(args):
     for name in formats or []:
         if name not in _formats.names():
             raise CliError("--format", name, f"unknown format; choose from {', '.join(_formats.names())}")
+    end_time = None if args.steps is not None else (args.time if args.time is not None else scene.end_time)
+    estimate = _preflight.estimate(scene, params, formats=formats, end_time=end_time, steps=args.steps,
+                                   frame_rate=args.frame_rate, solver=solver)
+    if getattr(args, "dry_run", False):
+        return None, formats, estimate
     try:
+        estimate.check(scene.source)
         sim = Simulation(scene, params, solver)
+    except _preflight.PreflightError as exc:
+        raise CliError(exc.source, exc.key, exc.reason) from None
     except MemoryError:
         raise CliError(scene.source, "particle_spacing",
                        f"particle_spacing = {params.particle_spacing:g} m makes too many particles for memory") from None
     except ValueError as exc:  # no particles at this spacing, or a grid too large
         key = "particle_spacing" if "spacing" in str(exc) else "(scene)"
         raise CliError(scene.source, key, str(exc)) from None
-    return sim, formats
+    return sim, formats, estimate
 
 
 def cmd_run(args) -> int:
-    sim, formats = _build_simulation(args)
+    sim, formats, estimate = _build_simulation(args)
+    if sim is None:  # --dry-run: the estimate, nothing built or written
+        print(f"sphfluid run --dry-run: {args.scene} ({estimate.dim}D, {estimate.solver})")
+        for line in estimate.lines():
+            print(f"  {line}")
+        for warning in estimate.clip_warnings:
+            print(f"  note: {warning}")
+        if estimate.available_bytes is not None:
+            print(f"  memory check: {'fits' if estimate.fits else 'does NOT fit (the run would be refused)'}")
+        return EXIT_OK
     out = Path(args.out) if args.out else _run.default_run_dir(sim.scene.name, sim.dim)
     try:
         folder = _run.RunFolder.create(out)
@@ -382,6 +403,7 @@ def cmd_run(args) -> int:
                 else f"dt = {sim.params.time_step:g} s")
         print(f"sphfluid run: {sim.scene.name} ({sim.dim}D, {sim.solver_name}), {sim.state.n} particles, "
               f"{step}, {until} -> {folder.path}", flush=True)
+        print("  pre-flight: " + "; ".join(estimate.lines()[1:]), flush=True)
     bar = ProgressBar(sim, end_time, args.steps, enabled=not (args.no_progress or args.quiet))
     checkpoints = dict(checkpoint_every=getattr(args, "checkpoint_every", None),
                        checkpoint_seconds=getattr(args, "checkpoint_seconds", _run.DEFAULT_CHECKPOINT_SECONDS))

@@ -24,9 +24,14 @@ from . import solvers as _solvers
 from .guard import UnstableSimulation, diagnose, suggest_time_step
 from .neighbors import NeighborGrid
 from .params import Params
-from .scenes.sampling import sample_fluid
+from . import overlap as _overlap
+from . import preflight as _preflight
+from .logs import get_logger
+from .scenes.sampling import sample_fluid_report
 from .solvers.base import Forcing, InstabilityDetected, StepStats
 from .state import State
+
+_log = get_logger()
 
 
 class Simulation:
@@ -55,7 +60,12 @@ class Simulation:
     def _build(self) -> None:
         self.geometry = self.scene.geometry()
         self.solver = _solvers.get(self.solver_name)(self.geometry, self.dim)
-        x, v = sample_fluid(self.scene, self.params.particle_spacing)
+        # the pre-flight memory check: refuse (PreflightError) before making a particle
+        _preflight.estimate(self.scene, self.params, solver=self.solver_name).check(self.scene.source)
+        x, v, reports = sample_fluid_report(self.scene, self.params.particle_spacing)
+        self.build_warnings = [w for w in (r.warning(self.params.particle_spacing) for r in reports) if w]
+        for w in self.build_warnings:
+            _log.warning("%s: %s", self.scene.source, w)
         if x.shape[0] == 0:
             raise ValueError(f"scene {self.scene.name!r} has no fluid particles at particle_spacing = "
                              f"{self.params.particle_spacing:g} m")
@@ -90,6 +100,12 @@ class Simulation:
             self.params.use_solver(self.solver_name)
         self._build()
 
+    def estimate(self, formats=None, end_time: float | None = None, steps: int | None = None,
+                 frame_rate: float | None = None) -> "_preflight.Estimate":
+        """The pre-flight estimate (particles, memory, disk per frame, steps) for the current parameters."""
+        return _preflight.estimate(self.scene, self.params, formats=formats, end_time=end_time, steps=steps,
+                                   frame_rate=frame_rate, solver=self.solver_name)
+
     # --- stepping ---------------------------------------------------------------------
     @property
     def time(self) -> float:
@@ -118,8 +134,9 @@ class Simulation:
             stats = self.solver.step(self.state, self.grid, self.params, dt, self.forcing)
         except InstabilityDetected as exc:
             self.wall_time += _time.perf_counter() - t0
-            advice = exc.advice or diagnose(self.params, self.solver.sound_speed(self.params), self.dim,
-                                            self.built_rest_density)
+            # an overlap in the initial placement is never a time-step problem
+            advice = (_overlap.initial_overlap(self) if self.state.step == 0 else None) or exc.advice or \
+                diagnose(self.params, self.solver.sound_speed(self.params), self.dim, self.built_rest_density)
             msg = (f"unstable at t = {self.state.time:.4g} s (step {self.state.step}): {exc.reason}. "
                    f"Likely cause: {advice}. The last good state is kept.")
             raise UnstableSimulation(msg, self.state.time, self.state.step) from None

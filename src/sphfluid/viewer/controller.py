@@ -298,6 +298,9 @@ class ViewerController:
         self.paused = paused
         self.error: str | None = None      # the guard's message (or an internal error), shown in red
         self.notice: str | None = None     # a one-line note (a rejected value, a restored parameter, a file saved)
+        if getattr(sim, "build_warnings", None):  # fluid blocks the sampler clipped
+            self.notice = "; ".join(sim.build_warnings)
+        self.preflight = sim.estimate(formats=[])  # particles and memory of what is built (Estimate)
         self.pending: dict[str, Any] = {}  # rebuild=True parameters, applied by reset()
         self.display = DisplaySettings(particle_scale=DEFAULT_PARTICLE_SCALE[sim.dim])
         self.history = History()
@@ -513,6 +516,11 @@ class ViewerController:
         return True
 
     def _rebuilt(self) -> None:
+        # the pre-flight figures of what was just built, and the blocks the sampler clipped
+        self.preflight = self.sim.estimate(formats=[])
+        notes = list(getattr(self.sim, "build_warnings", []))
+        if notes:
+            self.notice = "; ".join(([self.notice] if self.notice else []) + notes)
         self.history.clear()
         self.auto_range.reset()
         self.build_generation += 1
