@@ -220,3 +220,86 @@ def test_cli_main(tmp_path, cluster, capsys):
     blocker.write_text("x")
     assert S.main([str(p), "--out", str(blocker / "out"), "--quiet"]) == 2
     assert "Not a directory" in capsys.readouterr().err
+
+
+# --- sweeping solvers, contradictions -----------------------------------------------------------
+
+def test_a_sweep_over_solvers_runs_each_with_its_own_defaults(tmp_path):
+    p = sweep_file(tmp_path, """
+        scene = "dam-break"
+        solver = ["dfsph", "wcsph", "muller2003"]
+        steps = 3
+        [parameters]
+        particle_spacing = 0.05
+    """)
+    sw = S.load(p)
+    assert sw.swept == ["solver"] and sw.solvers == ["dfsph", "wcsph", "muller2003"]
+    specs = sw.specs()
+    assert [s["solver"] for s in specs] == ["dfsph", "wcsph", "muller2003"]
+    # nothing but the spacing is fixed: time_step etc. are each solver's own defaults
+    assert all(s["build"] == {"particle_spacing": 0.05} for s in specs)
+    results = [S.run_case(s) for s in specs]
+    assert [r["solver"] for r in results] == ["dfsph", "wcsph", "muller2003"]
+    assert all(r["stable"] and r["steps"] == 3 for r in results)
+    # muller2003's default step is 0.2 ms, the pressure solvers' at most 2 ms (CFL)
+    assert results[2]["time"] == pytest.approx(3 * 0.0002)
+
+
+def test_a_parameter_one_solver_ignores_does_not_run_that_solver_twice(tmp_path):
+    p = sweep_file(tmp_path, """
+        scene = "dam-break"
+        steps = 2
+        [parameters]
+        particle_spacing = 0.05
+        [grid]
+        solver = ["muller2003", "dfsph"]
+        pressure_constant = [10.0, 20.0]
+    """)
+    specs = S.load(p).specs()
+    # pressure_constant is muller2003's; dfsph does not read it, so it runs once
+    assert sorted((s["solver"], s["build"].get("pressure_constant")) for s in specs) == \
+        [("dfsph", None), ("muller2003", 10.0), ("muller2003", 20.0)]
+    assert len({s["id"] for s in specs}) == 3
+
+
+def test_a_case_can_pick_its_solver(tmp_path):
+    p = sweep_file(tmp_path, """
+        scene = "dam-break"
+        solver = "dfsph"
+        steps = 2
+        [[case]]
+        viscosity = 0.01
+        [[case]]
+        solver = "wcsph"
+        viscosity = 0.01
+    """)
+    specs = S.load(p).specs()
+    assert [s["solver"] for s in specs] == ["dfsph", "wcsph"]
+
+
+@pytest.mark.parametrize("body,key,words", [
+    ('scene = "dam-break"\nsteps = 10\nend_time = 1.0\n[grid]\nviscosity = [1.0]', "steps", "both set"),
+    ('scene = "dam-break"\nsteps = 2\n[parameters]\nviscosity = 1.0\n[[case]]\nviscosity = 2.0', "case[0].viscosity",
+     "also set in [parameters]"),
+    ('scene = "dam-break"\nsteps = 2\n[parameters]\nviscosity = 1.0\n[grid]\nviscosity = [2.0]', "grid.viscosity",
+     "also set in [parameters]"),
+    ('scene = "dam-break"\nsolver = "dfsph"\nsteps = 2\n[grid]\nsolver = ["wcsph"]', "grid.solver", "one place"),
+    ('scene = "dam-break"\nsteps = 2\n[grid]\nviscosity = [1.0, 2.0, 1.0]', "grid.viscosity", "more than once"),
+    ('scene = "dam-break"\nsolver = ["dfsph", "dfsph"]\nsteps = 2', "solver", "twice"),
+    ('scene = "dam-break"\nsolver = ["dfsph", "sph2000"]\nsteps = 2', "solver", "unknown solver"),
+    ('scene = "dam-break"\nsteps = 2\nlive = ["particle_spacing"]\n[grid]\nparticle_spacing = [0.05, 0.04]', "live",
+     "new particles"),
+    ('scene = "dam-break"\nsolver = ["dfsph", "wcsph"]\nsteps = 2\n[grid]\npressure_constant = [1.0]',
+     "grid.pressure_constant", "none of the solvers"),
+    ('scene = "dam-break"\nsteps = 2\n[[case]]\nsolver = "nope"', "case[0].solver", "unknown solver"),
+])
+def test_contradictory_sweep_files_are_errors(tmp_path, body, key, words):
+    with pytest.raises(S.SweepError) as exc:
+        S.load(sweep_file(tmp_path, body))
+    assert exc.value.key == key and words in exc.value.reason, exc.value
+
+
+def test_the_example_solver_sweep_loads():
+    root = Path(__file__).resolve().parents[1]
+    sw = S.load(root / "examples" / "sweeps" / "solvers.toml")
+    assert sw.solvers == ["dfsph", "wcsph", "pcisph"] and len(sw.cases) == 3

@@ -128,8 +128,16 @@ def _particle_count(text: str) -> int:
     return value
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the command line's error form: one line ``sphfluid: error: ...``, exit 2."""
+
+    def error(self, message: str):
+        command = self.prog.split(" ", 1)[1] if " " in self.prog else "(arguments)"
+        self.exit(EXIT_BAD_INPUT, f"sphfluid: error: {command}: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="sphfluid", description="Smoothed Particle Hydrodynamics fluids in 2D and 3D.",
         epilog="Exit codes: 0 done, 1 an output could not be written, 2 bad input, 3 unstable run (the guard "
                "stopped it), 130 interrupted (a checkpoint was written: `sphfluid resume RUN_DIR` continues).")
@@ -203,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
                             "(default 3, 1 with --quick)")
     bench.add_argument("--solvers", nargs="+", metavar="NAME", default=None,
                        help="instead: particle-simulated-seconds per wall second of these solvers on the 3D "
-                            "dam break of issue 5 (4 x 1.5 x 3 m tank, 1 m cube, dx 0.025 m; see docs/solvers.md)")
+                            "benchmark dam break (4 x 1.5 x 3 m tank, 1 m cube, dx 0.025 m; see docs/solvers.md)")
     bench.add_argument("--span", type=_positive_float, default=1.0, metavar="T",
                        help="with --solvers: simulated seconds to time (default 1.0)")
     bench.set_defaults(func=cmd_bench)

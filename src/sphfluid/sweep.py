@@ -6,7 +6,8 @@ case and which metrics to collect::
     name = "pressure-density"
     scene = "settling-tank.2d.toml"   # a built-in scene name or a scene file (relative to this file)
     dim = 2                           # for built-in names (default 2)
-    end_time = 3.0                    # s of simulated time per case (or: steps = 3000)
+    solver = "muller2003"             # default: the scene's; a list sweeps over solvers (below)
+    end_time = 3.0                    # s of simulated time per case (or: steps = 3000, not both)
     metrics = ["mean_spacing", "max_density_error", "kinetic_energy", "stable", "wall_time"]
     surge_time = 0.5                  # s: when surge_front is measured (default: the end time)
     live = ["rest_density"]           # optional: set after the particles are made (see below)
@@ -20,6 +21,17 @@ case and which metrics to collect::
 
     [[case]]                          # and/or explicit cases, one table each
     pressure_constant = 80.0
+
+Sweeping solvers: ``solver = ["dfsph", "wcsph"]`` (or ``solver = [...]`` in [grid], or
+``solver = "..."`` in a [[case]]) runs each case once per solver, each with that solver's
+defaults for every parameter the file does not set; a swept or fixed parameter that a
+solver does not read is left out of that solver's cases (so they are not run twice), and
+one that none of the solvers reads is an error.
+
+Contradictions are errors, not silent choices: ``steps`` with ``end_time``; a parameter
+both fixed in [parameters] and swept in [grid] or a [[case]]; the solver set both at the
+top and in [grid]; a value listed twice in one [grid] list; a ``live`` parameter that
+needs new particles (particle_spacing, smoothing_ratio); ``surge_time`` after the end.
 
 Metrics (every case computes all of them; ``metrics`` picks the table columns and plots):
 
@@ -122,13 +134,16 @@ class Sweep:
     retries: int = 2
     description: str = ""
     raw: dict = field(default_factory=dict)
+    solvers: list[str] = field(default_factory=list)  # every solver the cases use (the swept ones, or [solver])
 
     def case_spec(self, values: dict[str, Any]) -> dict[str, Any]:
         """Everything a worker needs to run one case; its hash is the case id."""
-        every = {**self.fixed, **values}
+        solver = values.get(SOLVER_KEY, self.solver)
+        every = {k: v for k, v in {**self.fixed, **values}.items()
+                 if k != SOLVER_KEY and P.declaration(k).applies_to(solver)}  # what this solver reads
         build = {k: v for k, v in every.items() if k not in self.live}
         live = {k: v for k, v in every.items() if k in self.live}
-        spec = {"scene": self.scene_toml, "solver": self.solver, "build": build, "live": live,
+        spec = {"scene": self.scene_toml, "solver": solver, "build": build, "live": live,
                 "end_time": self.end_time, "steps": self.steps, "surge_time": self.surge_time,
                 "runner": RUNNER_VERSION}
         digest = hashlib.sha1(json.dumps(spec, sort_keys=True, default=list).encode()).hexdigest()[:12]
@@ -138,6 +153,10 @@ class Sweep:
 
     def specs(self) -> list[dict[str, Any]]:
         return [self.case_spec(c) for c in self.cases]
+
+
+#: the sweep key that varies the solver (not a parameter)
+SOLVER_KEY = "solver"
 
 
 def load(path: str | Path) -> Sweep:
@@ -188,11 +207,32 @@ def from_dict(table: dict, source: str = "<sweep>", base_dir: Path | None = None
     except _scenes.SceneError as exc:
         raise SweepError(src, "scene", str(exc)) from None
     dim = scene.dim
-    solver = table.get("solver", scene.solver)
     from . import solvers  # noqa: PLC0415
 
-    if solver not in solvers.names():
-        _fail(src, "solver", f"unknown solver {solver!r}; choose one of {', '.join(solvers.names())}")
+    def check_solver(key: str, name: Any) -> str:
+        if not isinstance(name, str) or name not in solvers.names():
+            _fail(src, key, f"unknown solver {name!r}; choose one of {', '.join(solvers.names())}")
+        return name
+
+    grid_table = table.get("grid", {})
+    top_solver = table.get("solver", scene.solver)
+    swept_solvers: list[str] = []
+    if isinstance(grid_table, dict) and SOLVER_KEY in grid_table:
+        if "solver" in table:
+            _fail(src, "grid.solver", "the solver is also set at the top of the file; set it in one place")
+        top_solver = grid_table[SOLVER_KEY]
+        solver_key = "grid.solver"
+    else:
+        solver_key = "solver"
+    if isinstance(top_solver, list):
+        if not top_solver:
+            _fail(src, solver_key, "must name at least one solver")
+        swept_solvers = [check_solver(solver_key, n) for n in top_solver]
+        if len(set(swept_solvers)) != len(swept_solvers):
+            _fail(src, solver_key, f"lists a solver twice: {swept_solvers}")
+        solver = swept_solvers[0]
+    else:
+        solver = check_solver(solver_key, top_solver)
 
     # duration
     end_time = table.get("end_time")
@@ -202,6 +242,8 @@ def from_dict(table: dict, source: str = "<sweep>", base_dir: Path | None = None
         _fail(src, "end_time", f"must be a positive number of seconds, got {end_time!r}")
     if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps < 1):
         _fail(src, "steps", f"must be a whole number >= 1, got {steps!r}")
+    if end_time is not None and steps is not None:
+        _fail(src, "steps", f"steps = {steps} and end_time = {end_time:g} s are both set; give one of them")
     if end_time is None and steps is None:
         end_time = scene.end_time
     end_time = float(end_time) if end_time is not None else None
@@ -220,13 +262,22 @@ def from_dict(table: dict, source: str = "<sweep>", base_dir: Path | None = None
     if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
         _fail(src, "retries", f"must be a whole number >= 0, got {retries!r}")
 
+    case_solvers = list(swept_solvers or [solver])
+    for n, c in enumerate(table.get("case", []) if isinstance(table.get("case", []), list) else []):
+        if isinstance(c, dict) and SOLVER_KEY in c:
+            name_ = check_solver(f"case[{n}].solver", c[SOLVER_KEY])
+            if name_ not in case_solvers:
+                case_solvers.append(name_)
+
     def check_param(key_prefix: str, name: str, value: Any) -> Any:
         try:
             decl = P.declaration(name)
         except P.ParameterError as exc:
             raise SweepError(src, f"{key_prefix}{name}", exc.reason) from None
-        if not decl.applies_to(solver):
-            _fail(src, f"{key_prefix}{name}", f"the {solver} solver does not use this parameter")
+        if not any(decl.applies_to(s_) for s_ in case_solvers):
+            which = case_solvers[0] if len(case_solvers) == 1 else f"none of the solvers {', '.join(case_solvers)}"
+            _fail(src, f"{key_prefix}{name}", f"the {which} solver does not use this parameter"
+                  if len(case_solvers) == 1 else f"{which} use this parameter")
         try:
             return decl.validate(value, dim)
         except P.ParameterError as exc:
@@ -241,12 +292,20 @@ def from_dict(table: dict, source: str = "<sweep>", base_dir: Path | None = None
     if not isinstance(grid, dict):
         _fail(src, "grid", "must be a table of name = [values]")
     axes: dict[str, list] = {}
+    if swept_solvers:
+        axes[SOLVER_KEY] = list(swept_solvers)
     for k, values in grid.items():
+        if k == SOLVER_KEY:
+            continue
         if not isinstance(values, list) or not values:
             _fail(src, f"grid.{k}", f"must be a non-empty list of values, got {values!r}")
         axes[k] = [check_param("grid.", k, v) for v in values]
         if k in fixed:
             _fail(src, f"grid.{k}", "is also set in [parameters]; set it in one place")
+        listed = [json.dumps(v, default=list) for v in axes[k]]
+        twice = sorted({v for v in listed if listed.count(v) > 1})
+        if twice:
+            _fail(src, f"grid.{k}", f"lists {', '.join(twice)} more than once")
     explicit = table.get("case", [])
     if isinstance(explicit, dict):
         explicit = [explicit]
@@ -258,15 +317,24 @@ def from_dict(table: dict, source: str = "<sweep>", base_dir: Path | None = None
     for n, c in enumerate(explicit):
         if not c:
             _fail(src, f"case[{n}]", "is empty; give at least one parameter")
-        cases.append({k: check_param(f"case[{n}].", k, v) for k, v in c.items()})
+        for k in c:
+            if k in fixed:
+                _fail(src, f"case[{n}].{k}", "is also set in [parameters]; set it in one place")
+        cases.append({k: (v if k == SOLVER_KEY else check_param(f"case[{n}].", k, v)) for k, v in c.items()})
         swept += [k for k in c if k not in swept]
     if not cases:
         _fail(src, "grid", "no cases: give a [grid] of values and/or [[case]] tables")
     # every case sets every swept parameter (a case that leaves one out uses the fixed/scene value)
     base_params = P.Params(dim, {**scene.parameters, **fixed}, solver)
     for c in cases:
+        if SOLVER_KEY in swept:
+            c.setdefault(SOLVER_KEY, solver)
+        # that case's solver's defaults (a solver sweep compares each with its own)
+        own = base_params if c.get(SOLVER_KEY, solver) == solver else \
+            P.Params(dim, {**scene.parameters, **fixed}, c[SOLVER_KEY])
         for k in swept:
-            c.setdefault(k, base_params[k] if not isinstance(base_params[k], tuple) else list(base_params[k]))
+            if k != SOLVER_KEY:
+                c.setdefault(k, own[k] if not isinstance(own[k], tuple) else list(own[k]))
     # duplicates would run twice and collide on one case id
     seen, unique = set(), []
     for c in cases:
@@ -280,14 +348,25 @@ def from_dict(table: dict, source: str = "<sweep>", base_dir: Path | None = None
         _fail(src, "live", f"must be a list of parameter names, got {live!r}")
     for k in live:
         check_param("live.", k, base_params[k] if not isinstance(base_params[k], tuple) else list(base_params[k]))
+        if P.declaration(k).rebuild:
+            _fail(src, "live", f"{k} needs new particles, so it cannot be set live; sweep it without live")
 
     if steps is None and end_time is not None and surge_time > end_time and "surge_front" in metrics:
         _fail(src, "surge_time", f"{surge_time:g} s is after the end time {end_time:g} s")
 
-    return Sweep(name=name, source=src, scene_toml=scene.to_toml(), dim=dim, solver=solver, end_time=end_time,
+    sweep = Sweep(name=name, source=src, scene_toml=scene.to_toml(), dim=dim, solver=solver, end_time=end_time,
                  steps=steps, surge_time=float(surge_time), metrics=list(metrics), swept=swept, live=list(live),
                  fixed=fixed, cases=unique, retries=retries, description=str(table.get("description", "")),
-                 raw=table)
+                 raw=table, solvers=case_solvers)
+    # cases that differ only in a parameter their solver does not read are one run
+    ids, kept = set(), []
+    for c in sweep.cases:
+        case_id = sweep.case_spec(c)["id"]
+        if case_id not in ids:
+            ids.add(case_id)
+            kept.append(c)
+    sweep.cases = kept
+    return sweep
 
 
 # --- one case (runs on a Dask worker) -----------------------------------------------------
@@ -665,13 +744,19 @@ def main(argv: list[str] | None = None) -> int:
 def run_args(args: argparse.Namespace) -> int:
     """Run from parsed arguments (for a ``sweep`` sub-parser filled by :func:`build_parser`)."""
     if args.workers < 1:
-        print("sphfluid sweep: --workers must be >= 1", file=sys.stderr)
+        print(f"sphfluid: error: --workers: {args.workers}: must be >= 1", file=sys.stderr)
         return 2
     try:
         res = run_sweep(args.sweep, scheduler=args.scheduler, workers=args.workers, out=args.out,
                         quiet=args.quiet, plot=not args.no_plot)
-    except (SweepError, OutputError) as exc:
-        print(f"sphfluid sweep: {exc}", file=sys.stderr)
+    except SweepError as exc:
+        print(f"sphfluid: error: {exc}", file=sys.stderr)
+        return 2
+    except OutputError as exc:
+        print(f"sphfluid: error: {exc.path}: (write): {exc.reason}", file=sys.stderr)
+        return 2
+    except ImportError as exc:  # dask or pandas missing
+        print(f"sphfluid: error: sweep: needs {exc.name or exc}; pip install 'sphfluid[sweep]'", file=sys.stderr)
         return 2
     print(f"{res.ran} cases run, {res.skipped} reused, {len(res.failed)} failed; results in {res.out}"
           + (f", plot {res.plot}" if res.plot else ""))

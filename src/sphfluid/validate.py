@@ -20,7 +20,7 @@ taylor-green       periodic Taylor-Green vortex, Re = 100, 50 x 50 particles: th
                    the SPH velocity field (Shepard interpolant) against exp(-8 pi^2 t / Re) up to
                    t = 2; particle maximum and fitted mode amplitude reported
                    (validate_taylor_green.py; particle shifting of physics/shifting.py)
-incompressibility  the issue's 3D dam break (coarser): DFSPH density error throughout
+incompressibility  the benchmark's 3D dam break (coarser): DFSPH density error throughout
 =================  ===========================================================================
 
 Cases that live in their own modules are imported on first use (:func:`_case_in`).
@@ -244,7 +244,7 @@ def case_dam_break(solver="dfsph", out=Path("."), resolution=40, **kw) -> CaseRe
                      + f"; all points: [{lo.max():.2f}, {hi.min():.2f}]"
                      + (" (empty)" if lo.max() > hi.min() else ""))
     res.checks.append(Check(f"surge front Z(T), T <= 3, shift {shift:.3f} in T", err, 0.05,
-                            "issue 5; MM52's two column sizes differ by up to ~4 % in Z (reference README)"))
+                            "acceptance target; MM52's two column sizes differ by up to ~4 % in Z (reference README)"))
     res.checks.append(Check("release-time shift in T", shift, 0.2,
                             "reference README: published comparisons allow up to ~0.2 (e.g. 0.175)"))
     sel = (height_tab["tau"] > 0) & (height_tab["tau"] <= tau_sim[-1])
@@ -253,7 +253,7 @@ def case_dam_break(solver="dfsph", out=Path("."), resolution=40, **kw) -> CaseRe
     herr = float(np.abs(H - height_tab["H"][sel]).max())
     H0 = np.interp(height_tab["tau"][sel], tau_sim, rec[:, 2])
     res.checks.append(Check(f"residual height H(tau) (surface over x < a/4), tau <= {tau_sim[-1]:.1f}", herr, 0.05,
-                            "issue 5 (absolute, in H = h / 2a)"))
+                            "acceptance target (absolute, in H = h / 2a)"))
     herr0 = float(np.abs(H0 - height_tab["H"][sel]).max())
     res.notes.append(f"height: largest error {herr:.3f} at the front's shift, {herr0:.3f} unshifted; errors by tau: "
                      + ", ".join(f"{t:.2f}:{e:+.3f}" for t, e in zip(height_tab["tau"][sel], H - height_tab["H"][sel])))
@@ -367,10 +367,10 @@ def case_hydrostatic(solver="dfsph", out=Path("."), resolution=40, **kw) -> Case
     p_ref_bottom = rho0 * G * H  # = M g / W
     rel = pm / ref - 1.0
     res.checks.append(Check("bottom pressure (layer fit, y = 0) vs M g / W = rho0 g H",
-                            abs(p_bottom / p_ref_bottom - 1.0), 0.02, "issue 5"))
+                            abs(p_bottom / p_ref_bottom - 1.0), 0.02, "acceptance target"))
     res.checks.append(Check("pressure profile: layer means vs weight above, not the top/bottom 2 layers",
-                            float(np.max(np.abs(rel[keep]))), 0.05, "issue 5"))
-    res.checks.append(Check("max speed over the last 0.2 s / sqrt(g H)", vmax / math.sqrt(G * H), 0.01, "issue 5"))
+                            float(np.max(np.abs(rel[keep]))), 0.05, "acceptance target"))
+    res.checks.append(Check("max speed over the last 0.2 s / sqrt(g H)", vmax / math.sqrt(G * H), 0.01, "acceptance target"))
     geometric = pm / (rho0 * G * (H - yc)) - 1.0
     worst = int(np.flatnonzero(keep)[np.argmax(np.abs(rel[keep]))])
     res.notes.append(f"{sim.state.n} particles (H/dx = {resolution}); H = M/(rho0 W) = {H:.4f} m, top particle "
@@ -436,7 +436,7 @@ def case_poiseuille(solver="dfsph", out=Path("."), resolution=40, **kw) -> CaseR
         u = sim.state.v[:, 0]
         err = float(np.max(np.abs(u - poiseuille_series(y, sim.time, L, F, nu))) / umax)
         label = "steady state (t = 1 s = L^2/nu)" if T == times[-1] else f"t = {T:g} s"
-        res.checks.append(Check(f"max |u - u_exact| / u_max, {label}", err, 0.02, "issue 5"))
+        res.checks.append(Check(f"max |u - u_exact| / u_max, {label}", err, 0.02, "acceptance target"))
         ax.plot(u / umax, y / L, ".", ms=3)
         ax.plot(poiseuille_series(yy, sim.time, L, F, nu) / umax, yy / L, "k-", lw=0.8)
     ax.set(xlabel="u / u_max", ylabel="y / L", title=f"Poiseuille start-up ({solver}, L/dx = {resolution}); "
@@ -474,9 +474,9 @@ def case_incompressibility(solver="dfsph", out=Path("."), spacing=0.05, **kw) ->
         st = sim.step()
         rec.append((sim.time, st.density_error_avg, st.density_error_max, st.iterations))
     rec = np.array(rec)
-    res.checks.append(Check("average density error, max over all steps", float(rec[:, 1].max()), 0.001, "issue 5"))
+    res.checks.append(Check("average density error, max over all steps", float(rec[:, 1].max()), 0.001, "acceptance target"))
     res.checks.append(Check("largest particle density error, max over all steps", float(rec[:, 2].max()), 0.01,
-                            "issue 5"))
+                            "acceptance target"))
     res.notes.append(f"{sim.state.n} particles (dx = {spacing} m), {len(rec)} steps, mean iterations "
                      f"{rec[:, 3].mean():.1f}; settings {params}")
     plt = _plt()
@@ -560,7 +560,8 @@ def main(argv=None) -> int:
     names = args.cases or list(CASES)
     unknown = [n for n in names if n not in CASES]
     if unknown:
-        print(f"unknown case(s) {', '.join(unknown)}; choose from {', '.join(CASES)}", file=sys.stderr)
+        print(f"sphfluid: error: CASE: {unknown[0]}: unknown validation case; choose from {', '.join(CASES)}",
+              file=sys.stderr)
         return 2
     results = []
     for name in names:

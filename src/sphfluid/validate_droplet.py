@@ -9,7 +9,7 @@ Young-Laplace jump
     p_in - p_out = sigma / R     (2D, one principal curvature).
 
 Checks: the jump (mean pressure of the particles within R/2 of the centre, averaged over
-the last 0.5 s of 2 s) against sigma / R, tolerance 15 % (issue 5); the roundness, the
+the last 0.5 s of 2 s) against sigma / R, tolerance 15 % (the acceptance target); the roundness, the
 spread (max - min) of the outer radius over 48 angular sectors divided by R (the square
 starts at 0.37: corners at a / sqrt(2), sides at a / 2).
 
@@ -101,7 +101,7 @@ def case_droplet(solver="dfsph", out=Path("."), resolution=32, t_end=T_END, **kw
     jump = float(hist[late, 1].mean())
     spread = float(hist[late, 2].mean())
     res.checks.append(Check(f"pressure jump (mean p, r < R/2, last {T_AVERAGE:g} s) vs sigma/R",
-                            abs(jump / jump_ref - 1.0), 0.15, "issue 5"))
+                            abs(jump / jump_ref - 1.0), 0.15, "acceptance target"))
     res.checks.append(Check(f"roundness: outer-radius spread over {SECTORS} sectors / R, last {T_AVERAGE:g} s",
                             spread, 0.1, "chosen here: the square starts at 0.37; a particle disc is rough by "
                             "~dx/R"))

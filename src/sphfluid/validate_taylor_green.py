@@ -1,4 +1,4 @@
-"""The Taylor-Green vortex (issue 5): periodic box, Re = 100, decay of the velocity against
+"""The Taylor-Green vortex: periodic box, Re = 100, decay of the velocity against
 exp(-8 pi^2 t / Re) up to t = 2.
 
 Unit box [0, 1]^2, periodic in x and y, rest density 1000 kg/m^3, U = 1 m/s, L = 1 m:
@@ -33,7 +33,7 @@ seeds 1 and 2 6.8 and 6.3 %):
   also acts on the particle-scale density noise of the shifted arrangement (~0.3 %), so fewer
   sweeps mean less velocity noise, while the pressure field builds up over the steps anyway.
 
-What is checked, and why a field maximum. The issue asks for the "max velocity". In SPH the
+What is checked, and why a field maximum. The acceptance target names the "max velocity". In SPH the
 velocity field is the interpolant of the particle velocities, here the Shepard-normalised u(x) =
 sum_j V_j u_j W(x - x_j) / sum_j V_j W(x - x_j) with the solver's kernel and support radius
 (cubic spline, h = 2.5 dx), V_j = m_j / rho_j and minimum-image distances in the periodic box
@@ -44,7 +44,7 @@ run, while the flow itself decays slightly too fast). The check is therefore the
 of the interpolated field on a 2 resolution x 2 resolution grid of sample points (spacing dx / 2
 = h / 5, which holds the exact field's maxima (0 or 1/2, 1/4 or 3/4) and their transposes;
 between the points a peak is missed by at most ~0.1 %), after every step, against U f(t) with
-the issue's 5 %: at most 2.1, 2.7 and 2.4 % off for seeds 0, 1, 2, each time below U f early in
+the target's 5 %: at most 2.1, 2.7 and 2.4 % off for seeds 0, 1, 2, each time below U f early in
 the start-up transient (t = 0.10, 0.18, 0.19); seed 0 stays within -2 .. +1 % after t = 0.25.
 Samples twice as dense (dx / 4) give the same to 0.06 % at four times the cost. Two parts of the
 measure are worth knowing. The kernel smoothing makes the interpolant's peak of the exact field
@@ -253,7 +253,7 @@ def case_taylor_green(solver="dfsph", out=Path("."), resolution=50, t_end=2.0, s
     worst = int(np.argmax(err_max))
     worst_field = int(np.argmax(err_field))
     res.checks.append(Check(f"largest speed of the SPH velocity field / U exp(-8 pi^2 t/Re) - 1, t <= {t_end:g}",
-                            float(err_field.max()), 0.05, "issue 5"))
+                            float(err_field.max()), 0.05, "acceptance target"))
     # the per-particle maximum and the fitted mode: reported, not checked (see the module doc)
     res.metrics["particle_max_error"] = float(err_max.max())
     res.metrics["mode_amplitude_error"] = float(err_amp.max())
@@ -263,7 +263,7 @@ def case_taylor_green(solver="dfsph", out=Path("."), resolution=50, t_end=2.0, s
     res.notes.append(f"velocity L2 error / L2 norm of the exact field at t = {t[-1]:.2f}: {rec[-1, 3] * 100:.1f} % "
                      "(not a check: no published tolerance)")
     res.checks.append(Check("mean summed density / rho0 - 1, largest over the run", float(np.abs(rec[:, 4] - 1).max()),
-                            0.01, "issue 5's 1 % density bound (incompressibility case), on the mean: the "
+                            0.01, "the acceptance target's 1 % density bound (incompressibility case), on the mean: the "
                                   "clumping indicator (+9.8 % without shifting)"))
     sh = np.array(shifted) if shifted else np.zeros((1, 3))
     res.notes.append(f"{sim.state.n} particles ({resolution} x {resolution}), {len(rec)} steps (mean dt "
