@@ -1,4 +1,4 @@
-"""Regenerate the parameter table in README.md from the declarations (params.py).
+"""Regenerate the README's generated tables: parameters (params.py) and scene shapes (scenes/scene.py).
 
     python tools/update_readme.py        # tests/test_docs.py checks it is up to date
 """
@@ -7,13 +7,20 @@ import re
 from pathlib import Path
 
 from sphfluid.params import markdown_table
+from sphfluid.scenes.scene import shape_table
 
 BEGIN, END = "<!-- params:begin -->", "<!-- params:end -->"
+SHAPES_BEGIN, SHAPES_END = "<!-- shapes:begin -->", "<!-- shapes:end -->"
+
+
+def _replace(text: str, begin: str, end: str, table: str) -> str:
+    block = f"{begin}\n{table}\n{end}"
+    return re.sub(re.escape(begin) + ".*?" + re.escape(end), lambda _: block, text, flags=re.S)
 
 
 def render(text: str) -> str:
-    block = f"{BEGIN}\n{markdown_table()}\n{END}"
-    return re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: block, text, flags=re.S)
+    text = _replace(text, BEGIN, END, markdown_table())
+    return _replace(text, SHAPES_BEGIN, SHAPES_END, shape_table())
 
 
 if __name__ == "__main__":

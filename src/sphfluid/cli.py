@@ -1,12 +1,12 @@
 """The ``sphfluid`` command line: argument parsing, the progress bar and exit codes.
 
-    sphfluid run SCENE_OR_FILE [--dim 2|3] [--solver NAME] [--time T | --steps N]
+    sphfluid run SCENE_OR_FILE [--dim 2|3] [--solver NAME] [--time T | --steps N] [--dry-run]
                  [--set key=value]... [--out DIR] [--frame-rate F] [--format NAME]...
                  [--checkpoint-every N] [--checkpoint-seconds S] [--log-level LEVEL]
                  [--no-progress] [--quiet]
     sphfluid resume RUN_DIR [--checkpoint-every N] [--checkpoint-seconds S] [--log-level LEVEL]
                  [--no-progress] [--quiet]
-    sphfluid scenes
+    sphfluid scenes [--show NAME [--dim 2|3]]
     sphfluid params [--solver NAME] [--markdown]
     sphfluid bench [--quick] [--json FILE] [--dim 2|3] [--sizes N ...]
     sphfluid view [SCENE] [--dim 2|3] [--set key=value]... [--benchmark-frames N]
@@ -186,7 +186,12 @@ def build_parser() -> argparse.ArgumentParser:
     resume.add_argument("--quiet", "-q", action="store_true", help="print only the run folder's path (and errors)")
     resume.set_defaults(func=cmd_resume)
 
-    scenes = sub.add_parser("scenes", help="list the built-in scenes")
+    scenes = sub.add_parser("scenes", help="list the built-in scenes, or print one as a commented template",
+                            description="List the built-in scenes; --show NAME prints one as a complete, "
+                                        "commented TOML scene file to copy and edit.")
+    scenes.add_argument("--show", metavar="NAME", default=None,
+                        help="print this built-in scene as a commented TOML template")
+    scenes.add_argument("--dim", type=int, choices=(2, 3), default=2, help="with --show: 2D or 3D (default 2)")
     scenes.set_defaults(func=cmd_scenes)
 
     params = sub.add_parser("params", help="list every parameter: name, symbol, unit, default, range, meaning")
@@ -476,6 +481,13 @@ def _finish(args, folder: Path, execute) -> int:
 # --- listings --------------------------------------------------------------------------
 
 def cmd_scenes(args) -> int:
+    if getattr(args, "show", None) is not None:
+        from .scenes.template import scene_template  # noqa: PLC0415
+
+        if args.show not in _scenes.names():
+            raise CliError("--show", args.show, f"not a built-in scene; choose from {', '.join(_scenes.names())}")
+        print(scene_template(_scenes.load(args.show, args.dim)), end="")
+        return EXIT_OK
     rows = []
     for name, description in _scenes.describe():
         dims = [f"{d}D" for d in (2, 3) if _scenes.builtin_path(name, d).exists()]

@@ -664,7 +664,9 @@ def plot_metrics(table, sweep: Sweep, path: Path) -> Path:
                 ax = axes[row, col]
                 y = g[m].astype(float).to_numpy()
                 x = g[p].to_numpy()
-                ax.plot(x, y, "-o", color=color, ms=4, label=label if row == 0 else None)
+                # categories (solver names) are not joined by lines: there is nothing between them
+                style = "-o" if np.issubdtype(x.dtype, np.number) else "o"
+                ax.plot(x, y, style, color=color, ms=4 if style == "-o" else 6, label=label if row == 0 else None)
                 if (~ok).any():
                     ax.plot(x[~ok], y[~ok], "x", color="crimson", ms=9, mew=2,
                             label="unstable" if (row == 0 and gi == 0) else None)

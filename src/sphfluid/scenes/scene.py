@@ -55,10 +55,65 @@ from ..boundary.geometry import Geometry
 TOP_KEYS = {"name", "description", "dimension", "solver", "end_time", "domain", "fluid", "obstacle", "parameters",
             "output"}
 OUTPUT_KEYS = {"frame_rate", "formats"}
-FLUID_SHAPES = {2: {"box": ("lower", "upper"), "circle": ("center", "radius")},
-                3: {"box": ("lower", "upper"), "sphere": ("center", "radius")}}
-OBSTACLE_SHAPES = {2: {"box": ("lower", "upper"), "circle": ("center", "radius"), "polygon": ("vertices",)},
-                   3: {"box": ("lower", "upper"), "sphere": ("center", "radius"), "plane": ("point", "normal")}}
+# --- the schema: validation, `sphfluid scenes --show` and the README's shape table read it --------
+
+#: what each top-level key is (the comments of a printed template)
+TOP_KEY_DOCS = {
+    "name": "names the run folder (runs/NAME-2d-...): letters, digits, - _ . (at most 64)",
+    "description": "free text, shown by `sphfluid scenes`",
+    "dimension": "2 or 3",
+    "solver": "muller2003, wcsph, pcisph or dfsph (the default)",
+    "end_time": "s of simulated time that `sphfluid run` runs to",
+    "domain": "the tank: an axis-aligned box with walls on every side",
+    "fluid": "a block filled with particles on a square/cubic lattice (any number)",
+    "obstacle": "a solid inside the tank (any number)",
+    "parameters": "any parameter of `sphfluid params`; those left out take the solver's defaults",
+    "output": "what `sphfluid run` writes",
+}
+OUTPUT_KEY_DOCS = {
+    "frame_rate": "frames per simulated second",
+    "formats": "frame formats: npz, vtk, ply, hdf5, mp4, gif, surface",
+}
+
+
+@dataclass(frozen=True)
+class ShapeKey:
+    """One key of a [[fluid]]/[[obstacle]] shape (or of [domain]): its kind, unit and meaning."""
+
+    kind: str  # "vector": dim numbers; "number": one > 0; "points": a list of [x, y]
+    unit: str
+    doc: str
+
+
+SHAPE_KEYS = {
+    "lower": ShapeKey("vector", "m", "lower corner (smallest coordinates)"),
+    "upper": ShapeKey("vector", "m", "upper corner (largest coordinates), above lower in every component"),
+    "center": ShapeKey("vector", "m", "centre"),
+    "radius": ShapeKey("number", "m", "radius, > 0"),
+    "vertices": ShapeKey("points", "m", "corners [[x, y], ...] of a convex polygon, either winding, at least 3"),
+    "point": ShapeKey("vector", "m", "a point on the plane"),
+    "normal": ShapeKey("vector", "1", "normal out of the solid, into the fluid (any length > 0)"),
+    "velocity": ShapeKey("vector", "m/s", "initial velocity of the block's particles (optional, default 0)"),
+}
+SHAPE_DOCS = {
+    "box": "axis-aligned box",
+    "circle": "disc",
+    "sphere": "ball",
+    "polygon": "convex polygon",
+    "plane": "half-space: everything on the solid side of a plane",
+}
+#: section -> dimension -> shape -> its required keys
+SHAPES = {
+    "fluid": {2: {"box": ("lower", "upper"), "circle": ("center", "radius")},
+              3: {"box": ("lower", "upper"), "sphere": ("center", "radius")}},
+    "obstacle": {2: {"box": ("lower", "upper"), "circle": ("center", "radius"), "polygon": ("vertices",)},
+                 3: {"box": ("lower", "upper"), "sphere": ("center", "radius"), "plane": ("point", "normal")}},
+}
+#: section -> keys any of its shapes may add
+OPTIONAL_KEYS = {"fluid": ("velocity",), "obstacle": ()}
+DOMAIN_KEYS = ("lower", "upper")
+FLUID_SHAPES = SHAPES["fluid"]
+OBSTACLE_SHAPES = SHAPES["obstacle"]
 KNOWN_FORMATS = ("npz",)
 
 
@@ -197,7 +252,7 @@ def from_dict(table: dict, source: str = "<dict>", default_name: str = "scene") 
     domain = table.get("domain")
     if not isinstance(domain, dict):
         raise SceneError(source, "domain", "missing [domain] table with lower and upper corners")
-    v.keys(domain, {"lower", "upper"}, "domain.")
+    v.keys(domain, set(DOMAIN_KEYS), "domain.")
     lower = v.vector(domain, "lower", dim, "domain.")
     upper = v.vector(domain, "upper", dim, "domain.")
     if any(u <= lo for lo, u in zip(lower, upper)):
@@ -325,23 +380,46 @@ class _Validator:
             if shape not in shapes:
                 self.fail(where + "shape", f"must be one of {', '.join(shapes)} in {dim}D, got {shape!r}")
             fields = shapes[shape]
-            extra = {"velocity"} if key == "fluid" else set()
+            extra = OPTIONAL_KEYS.get(key, ())
             self.keys(item, {"shape", *fields, *extra}, where)
             res = {"shape": shape}
             for fname in fields:
-                if fname in ("lower", "upper", "center", "point", "normal"):
+                kind = SHAPE_KEYS[fname].kind
+                if kind == "vector":
                     res[fname] = self.vector(item, fname, dim, where)
-                elif fname == "radius":
+                elif kind == "number":
                     if fname not in item:
-                        self.fail(where + fname, "missing; expected a positive number (m)")
+                        self.fail(where + fname, f"missing; expected a positive number ({SHAPE_KEYS[fname].unit})")
                     res[fname] = self.number(item, fname, None, low=0.0, strict_low=True, prefix=where)
-                elif fname == "vertices":
-                    verts = item.get("vertices")
+                elif kind == "points":
+                    verts = item.get(fname)
                     if not isinstance(verts, list) or len(verts) < 3:
-                        self.fail(where + "vertices", "expected a list of at least 3 [x, y] points")
-                    res[fname] = [self.vector({f"vertices[{m}]": p}, f"vertices[{m}]", dim, where)
+                        self.fail(where + fname, "expected a list of at least 3 [x, y] points")
+                    res[fname] = [self.vector({f"{fname}[{m}]": p}, f"{fname}[{m}]", dim, where)
                                   for m, p in enumerate(verts)]
-            if "velocity" in item:
-                res["velocity"] = item["velocity"]
+            for fname in extra:
+                if fname in item:
+                    res[fname] = item[fname]
             out.append(res)
         return out
+
+
+def shape_table() -> str:
+    """The Markdown tables of the [domain]/[[fluid]]/[[obstacle]] shapes and their keys (README)."""
+    rows = ["| section | shape | dimensions | keys |", "|---|---|---|---|",
+            f"| `[domain]` | {SHAPE_DOCS['box']} (the walls) | 2D, 3D | {', '.join(f'`{k}`' for k in DOMAIN_KEYS)} |"]
+    for section, by_dim in SHAPES.items():
+        names = list(dict.fromkeys(n for d in (2, 3) for n in by_dim[d]))
+        for shape in names:
+            dims = [d for d in (2, 3) if shape in by_dim[d]]
+            keys = by_dim[dims[0]][shape]
+            text = ", ".join(f"`{k}`" for k in keys)
+            if OPTIONAL_KEYS[section]:
+                text += ", optional " + ", ".join(f"`{k}`" for k in OPTIONAL_KEYS[section])
+            rows.append(f"| `[[{section}]]` | `{shape}`: {SHAPE_DOCS[shape]} | {', '.join(f'{d}D' for d in dims)} "
+                        f"| {text} |")
+    rows += ["", "| key | value | unit | meaning |", "|---|---|---|---|"]
+    kinds = {"vector": "list of 2 or 3 numbers (the dimension)", "number": "number", "points": "list of [x, y]"}
+    for k, sk in SHAPE_KEYS.items():
+        rows.append(f"| `{k}` | {kinds[sk.kind]} | {sk.unit} | {sk.doc} |")
+    return "\n".join(rows)
