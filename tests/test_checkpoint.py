@@ -122,7 +122,7 @@ def test_unreadable_or_foreign_checkpoints_are_clear_errors(tmp_path):
     with pytest.raises(C.CheckpointError, match="no checkpoint"):
         C.read(tmp_path / "absent.npz")
     (tmp_path / "junk.npz").write_bytes(b"not a zip file")
-    with pytest.raises(C.CheckpointError, match="cannot be read"):
+    with pytest.raises(C.CheckpointError, match="not a sphfluid checkpoint"):
         C.read(tmp_path / "junk.npz")
     sim = make_sim("muller2003")
     ck = C.capture(sim)
@@ -393,7 +393,7 @@ def test_resume_refuses_what_it_cannot_continue(capsys, tmp_path):
     broken.mkdir()
     (broken / C.CHECKPOINT_FILE).write_bytes(b"garbage")
     rc, _, err = run_cli(capsys, "resume", broken)
-    assert rc == 2 and "cannot be read" in one_error_line(err)
+    assert rc == 2 and "not a sphfluid checkpoint" in one_error_line(err)
 
 
 def test_resume_removes_stale_temporaries(capsys, tmp_path):

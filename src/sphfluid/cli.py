@@ -437,6 +437,8 @@ def cmd_resume(args) -> int:
         raise CliError(str(path), "checkpoint", f"cannot be read: {exc}") from None
     except SceneError:
         raise
+    except _preflight.PreflightError as exc:  # the run does not fit in this machine's memory
+        raise CliError(exc.source, exc.key, exc.reason) from None
     except (KeyError, TypeError, ValueError, IndexError) as exc:  # a record that read() let through
         raise CliError(str(path / _checkpoint.CHECKPOINT_FILE), "checkpoint",
                        f"does not fit this sphfluid ({type(exc).__name__}: {' '.join(str(exc).split())})") from None
