@@ -72,5 +72,6 @@ def test_view_unknown_scene_with_a_display(capsys, monkeypatch):
 
     monkeypatch.setattr(viewer, "display_problem", lambda: None)
     monkeypatch.setattr(viewer, "_require", lambda: None)
+    monkeypatch.setattr(viewer, "missing_modules", lambda: [])
     line = one_error_line(capsys, ["view", "no-such-scene"])
     assert "no-such-scene" in line

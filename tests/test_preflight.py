@@ -170,3 +170,44 @@ def test_cgroup_limit_lowers_the_available_memory(tmp_path):
     assert preflight._cgroup_room(str(tmp_path)) == 600000
     (tmp_path / "memory.max").write_text("max\n")
     assert preflight._cgroup_room(str(tmp_path)) is None
+
+
+def _held_arrays(obj, seen=None, path="", out=None, depth=0):
+    """Bytes of every NumPy array reachable from ``obj`` through sphfluid objects, by attribute path."""
+    seen = set() if seen is None else seen
+    out = {} if out is None else out
+    if id(obj) in seen or depth > 6:
+        return out
+    seen.add(id(obj))
+    if isinstance(obj, np.ndarray):
+        base = obj
+        while isinstance(base.base, np.ndarray):
+            base = base.base
+        if base is obj or id(base) not in seen:
+            seen.add(id(base))
+            out[path] = out.get(path, 0) + base.nbytes
+        return out
+    if isinstance(obj, dict):
+        items = obj.items()
+    elif isinstance(obj, (list, tuple)):
+        items = enumerate(obj)
+    elif hasattr(obj, "__dict__") and type(obj).__module__.startswith("sphfluid"):
+        items = vars(obj).items()
+    else:
+        return out
+    for k, v in items:
+        _held_arrays(v, seen, f"{path}.{k}", out, depth + 1)
+    return out
+
+
+@pytest.mark.parametrize("solver", ["muller2003", "wcsph", "pcisph", "dfsph"])
+@pytest.mark.parametrize("dim,dx", [(2, 0.01), (3, 0.04)])
+def test_the_per_particle_table_matches_what_a_built_simulation_holds(solver, dim, dx):
+    sim = Simulation.from_scene("dam-break", dim=dim, solver=solver, particle_spacing=dx)
+    sim.run(steps=2)
+    held = _held_arrays(sim)
+    fluid = sum(v for k, v in held.items() if not k.startswith(".solver.boundary")) / sim.state.n
+    est = sim.estimate()
+    # the table was counted this way (two sizes per dimension, the larger figure kept); the
+    # grid's per-cell arrays are in the held sum too, hence the allowance below the model
+    assert 0.8 < fluid / est.bytes_per_particle < 1.1, (fluid, est.bytes_per_particle)

@@ -151,6 +151,10 @@ def run_from_args(args: argparse.Namespace) -> int:
     from ..params import ParameterError  # noqa: PLC0415
     from ..scenes import SceneError  # noqa: PLC0415
 
+    missing = missing_modules()  # the missing extra first: a display would not help without it
+    if missing:
+        print(f"sphfluid: error: view: the viewer needs {', '.join(missing)}; {INSTALL_HINT}", file=sys.stderr)
+        return 2
     reason = display_problem()
     if reason is not None:
         print(no_display_message(reason, args.scene), file=sys.stderr)
