@@ -98,5 +98,5 @@ def test_the_guard_blames_the_placement_not_the_time_step(capsys):
             sim.step()
     msg = str(exc.value)
     assert exc.value.step == 0
-    assert "initial placement overlaps" in msg and "use time_step" not in msg
+    assert "initial placement overlaps" in msg and "time_step" not in msg  # no dt advice of any kind
     assert np.all(sim.state.x[:k] == [0.0005, 0.02])  # the last good state: the initial one
