@@ -20,6 +20,7 @@ from typing import Any, Callable
 import numpy as np
 
 from . import scenes as _scenes
+from . import probes as _probes
 from . import solvers as _solvers
 from .guard import UnstableSimulation, diagnose, suggest_time_step
 from .neighbors import NeighborGrid
@@ -178,3 +179,13 @@ class Simulation:
             "mean_density": float(s.rho.mean()),
             "solver_iterations": st.iterations if st else 0,
         }
+
+    # --- probes and gauges (sphfluid/probes.py) ---------------------------------------
+    def probe(self, points, quantity: str) -> np.ndarray:
+        """``quantity`` ("pressure" Pa, "velocity" m/s, "speed" m/s, "density" kg/m^3) at ``points``
+        ((n, dim) m): (n,) scalars or (n, dim) vectors, Shepard-interpolated; NaN outside the fluid."""
+        return _probes.probe(self, points, quantity)
+
+    def water_level(self, lines) -> np.ndarray:
+        """Water level (m) along each segment of ``lines`` ((n, 2, dim): start, end), from its start."""
+        return _probes.water_level(self, lines)

@@ -140,6 +140,16 @@ class Solver:
     def restore_carried_state(self, saved: dict[str, np.ndarray]) -> None:
         """Take back what :meth:`carried_state` returned; called after :meth:`prepare`."""
 
+    def boundary_pressure(self):
+        """The wall pressure a probe on a wall reads (sphfluid/probes.py), or None.
+
+        A solver that extrapolates a pressure to its boundary particles (e.g. Adami et al. 2012)
+        returns ``(x_b, V_b, p_b)``: positions (nb, dim) m, volumes (nb,) m^dim and pressures
+        (nb,) Pa of the state's last step; probes then add these particles to the pressure's
+        Shepard sum (validity still comes from the fluid alone). None (the default): probes
+        read the pressure of the fluid next to the wall."""
+        return None
+
     def step(self, state, neighbors, params, dt: float, forcing: Forcing) -> StepStats:  # pragma: no cover
         raise NotImplementedError
 

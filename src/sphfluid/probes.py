@@ -1,0 +1,312 @@
+"""Probes and water-level gauges: field values at arbitrary points, and water levels along lines.
+
+    sim.probe([[0.5, 0.1]], "pressure")        # (1,) Pa; NaN where the point is not in the fluid
+    sim.probe(points, "velocity")              # (n, dim) m/s
+    sim.water_level([[[0.3, 0.0], [0.3, 1.0]]])  # (1,) m from the line's start
+
+Interpolation (Shepard 1968; the kernel-normalised SPH interpolant, as PySPH's
+``Interpolator`` and DualSPHysics' MeasureTool compute it)::
+
+    A(x) = sum_j V_j A_j W(x - x_j) / c(x),     c(x) = sum_j V_j W(x - x_j),   V_j = m_j / rho_j
+
+over the fluid particles. Dividing by c(x) makes the interpolant exact for a constant field
+wherever the kernel sees any fluid, and removes the first-order error of a linear field to
+the extent that the particles are placed symmetrically about x (for a linear field
+A = a.x + b the error is a . (sum_j V_j (x_j - x) W) / c(x), the kernel-weighted offset of the
+neighbours' centroid, which is at most |a| h). The kernel is the solver's own (the cubic
+spline or Wendland C2 on ``support_radius`` for wcsph, pcisph and dfsph, ParticleSolver.kernel;
+poly6 on ``support_radius`` for muller2003, the kernel its density sum uses), so c(x) at a
+particle's position is that particle's own rho / rho_j = 1.
+
+Validity: c(x) is the fraction of the kernel's support that fluid fills (1 inside, 0 far from
+it). Where the *fluid* sum c(x) < :data:`VALID_FRACTION` = 0.2 the value is NaN, never 0.
+DualSPHysics' MeasureTool uses 0.5 (its ``kclimit``), which rejects a sensor on a wall: a point
+on a flat wall under still water has fluid in only half of its support (c = 0.5 minus the gap
+between the wall and the first particles, 0.40-0.50 measured on the tank tests), and one in a 2D
+corner a quarter (about 0.2-0.25). 0.2 keeps the flat wall valid with a factor of two to spare and
+the 2D corner at the edge, while a point in the air becomes invalid about a third of a support
+radius above a free surface (c falls from 0.5 at the surface to 0.2 within 0.3 h for the cubic
+spline), so NaN marks "no fluid here" rather than an extrapolation over a kernel's width.
+
+Wall sensors (the rule agreed with the solvers): a solver that extrapolates a pressure to its
+boundary particles returns ``(x_b, V_b, p_b)`` from ``Solver.boundary_pressure()``; the pressure
+sum then runs over the fluid and these boundary particles, each with its V_b and p_b, while
+validity is still decided by the fluid's c(x) alone (a dry wall reads NaN). A solver that returns
+None (the default) has its pressure interpolated from the fluid particles only, so a sensor on a
+wall reads the fluid next to it. Velocity and density always come from the fluid.
+
+Gauges (water level along a segment from ``start`` to ``end``): c(s) is sampled along the segment
+at spacing <= dx / 4 (:data:`GAUGE_SAMPLES_PER_DX`) and the level is the distance from ``start``
+to the last point where c falls through 0.5 (:data:`LEVEL_FRACTION`) going from start to end,
+linearly interpolated between samples; 0 where no sample is wet, the whole length where the end
+is wet. For a half-space of fluid the kernel is symmetric, so c = 1/2 exactly at the free
+surface: the 0.5 crossing is the surface without a calibration. DualSPHysics' gauges use the
+equivalent mass criterion (interpolated mass against half a particle's, 0.4 in 2D by their
+experience); the fraction needs no dimension-dependent constant, which is why it is used here.
+"""
+
+from __future__ import annotations
+
+import math
+import weakref
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+from .kernels import KernelCoefficients
+from .neighbors import NeighborGrid
+from .physics.kernels_cubic import kernel_w
+
+#: quantity -> unit; "velocity" is a vector (dim components), the rest are scalars
+UNITS = {"pressure": "Pa", "velocity": "m/s", "speed": "m/s", "density": "kg/m^3"}
+VECTOR_QUANTITIES = ("velocity",)
+QUANTITIES = tuple(UNITS)
+LEVEL_UNIT = "m"
+
+#: a point is in the fluid where the fluid's kernel sum c(x) = sum_j V_j W reaches this (module doc)
+VALID_FRACTION = 0.2
+#: the free surface along a gauge: where c(s) crosses this
+LEVEL_FRACTION = 0.5
+#: gauge samples per particle spacing (spacing <= dx / 4)
+GAUGE_SAMPLES_PER_DX = 4
+
+POLY6 = 2  # kernel kind beside kernels_cubic.CUBIC (0) and WENDLAND (1)
+
+
+@dataclass(frozen=True)
+class ProbeKernel:
+    """The kernel probes use: kind (0 cubic, 1 Wendland, 2 poly6), support radius h, constant k."""
+
+    kind: int
+    h: float
+    k: float
+
+    def W(self, r) -> np.ndarray:
+        r = np.asarray(r, dtype=np.float64)
+        out = np.empty(r.size)
+        _eval_w(r.ravel(), self.h, self.kind, self.k, out)
+        return out.reshape(r.shape)
+
+
+def probe_kernel(sim) -> ProbeKernel:
+    """The solver's own kernel: ParticleSolver.kernel for the pressure solvers, poly6 for muller2003."""
+    kern = getattr(sim.solver, "kernel", None)
+    if callable(kern):
+        k = kern(sim.params)
+        return ProbeKernel(int(k.kind), float(k.h), float(k.w_norm))
+    h = float(sim.params.support_radius)
+    return ProbeKernel(POLY6, h, KernelCoefficients.for_dim(sim.dim, h).poly6)
+
+
+@nb.njit(inline="always", fastmath=True, cache=True)
+def _w(r2, h, kind, k):
+    if kind == POLY6:
+        d = h * h - r2
+        return k * d * d * d if d > 0.0 else 0.0
+    return kernel_w(math.sqrt(r2), h, kind, k)
+
+
+@nb.njit(cache=True)
+def _eval_w(r, h, kind, k, out):
+    for i in range(r.shape[0]):
+        out[i] = _w(r[i] * r[i], h, kind, k)
+
+
+@nb.njit(cache=True)
+def _kernel_sums(points, x, vol, vals, cell_start, cell_particles, lo, inv_cell, dims_inner, strides, h, kind, k,
+                 csum, num):
+    """csum[p] += sum_j V_j W(p - x_j), num[p, a] += sum_j V_j vals[j, a] W over the particles of a grid
+    sorted by NeighborGrid.sort (cells of edge >= h with a ghost layer, so 3^dim cells are always valid)."""
+    npt, dim = points.shape
+    m = vals.shape[1]
+    h2 = h * h
+    for p in range(npt):
+        c0 = min(max(int((points[p, 0] - lo[0]) * inv_cell), 0), dims_inner[0] - 1) + 1
+        c1 = min(max(int((points[p, 1] - lo[1]) * inv_cell), 0), dims_inner[1] - 1) + 1
+        c2 = min(max(int((points[p, 2] - lo[2]) * inv_cell), 0), dims_inner[2] - 1) + 1 if dim == 3 else 0
+        zr = 3 if dim == 3 else 1
+        for dz in range(zr):
+            for dy in range(3):
+                for dx in range(3):
+                    cell = (c0 + dx - 1) * strides[0] + (c1 + dy - 1) * strides[1]
+                    if dim == 3:
+                        cell += (c2 + dz - 1) * strides[2]
+                    for slot in range(cell_start[cell], cell_start[cell + 1]):
+                        j = cell_particles[slot]
+                        r2 = 0.0
+                        for d in range(dim):
+                            e = points[p, d] - x[j, d]
+                            r2 += e * e
+                        if r2 < h2:
+                            w = vol[j] * _w(r2, h, kind, k)
+                            csum[p] += w
+                            for a in range(m):
+                                num[p, a] += w * vals[j, a]
+
+
+class _Sorted:
+    """Particles binned on a NeighborGrid (cell = h) for point queries."""
+
+    def __init__(self, lower, upper, h: float, x: np.ndarray, vol: np.ndarray):
+        self.grid = NeighborGrid(lower, upper, h)
+        self.x = np.ascontiguousarray(x, dtype=np.float64)
+        self.vol = np.ascontiguousarray(vol, dtype=np.float64)
+        self.grid.sort(self.x)
+
+    def sums(self, kern: ProbeKernel, points: np.ndarray, vals: np.ndarray, csum, num) -> None:
+        g = self.grid
+        _kernel_sums(points, self.x, self.vol, vals, g.cell_start, g.cell_particles, g.lower, 1.0 / g.cell,
+                     g.dims_inner, g.strides, kern.h, kern.kind, kern.k, csum, num)
+
+
+class _Cache:
+    """What repeated probe calls on one state share: the kernel and the binned fluid."""
+
+    def __init__(self):
+        self.key = None
+        self.kern: ProbeKernel | None = None
+        self.fluid: _Sorted | None = None
+        self.bkey = None
+        self.bnd: _Sorted | None = None
+
+
+_caches: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _cache(sim) -> _Cache:
+    c = _caches.get(sim)
+    if c is None:
+        c = _caches[sim] = _Cache()
+    kern = probe_kernel(sim)
+    s = sim.state
+    key = (id(s), id(s.x), s.x.ctypes.data, s.n, s.step, s.time, kern)
+    if c.key != key:
+        c.kern = kern
+        c.fluid = _Sorted(sim.geometry.lower, sim.geometry.upper, kern.h, s.x, s.mass / s.rho)
+        c.key = key
+    return c
+
+
+def _boundary(sim, c: _Cache):
+    """The solver's (x_b, V_b, p_b), binned (positions are static: rebinned when the arrays change)."""
+    bp = sim.solver.boundary_pressure()
+    if bp is None:
+        return None, None
+    xb, vb, pb = bp
+    key = (id(xb), xb.shape, id(vb), c.kern.h)
+    if c.bkey != key:
+        lo = np.minimum(sim.geometry.lower, xb.min(axis=0)) if xb.shape[0] else sim.geometry.lower
+        hi = np.maximum(sim.geometry.upper, xb.max(axis=0)) if xb.shape[0] else sim.geometry.upper
+        c.bnd = _Sorted(lo, hi, c.kern.h, xb, vb)
+        c.bkey = key
+    return c.bnd, np.ascontiguousarray(pb, dtype=np.float64).reshape(-1, 1)
+
+
+def _points(sim, points) -> np.ndarray:
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim == 1:
+        pts = pts.reshape(1, -1)
+    if pts.ndim != 2 or pts.shape[1] != sim.dim:
+        raise ValueError(f"points must have shape (n, {sim.dim}) for a {sim.dim}D simulation, got {np.shape(points)}")
+    return np.ascontiguousarray(pts)
+
+
+def check_quantity(quantity: str) -> str:
+    if quantity not in UNITS:
+        raise ValueError(f"unknown probe quantity {quantity!r}; choose from {', '.join(QUANTITIES)}")
+    return quantity
+
+
+def fluid_fraction(sim, points) -> np.ndarray:
+    """c(x) = sum_j V_j W(x - x_j) over the fluid particles (1 inside the fluid, 0 far outside)."""
+    pts = _points(sim, points)
+    c = _cache(sim)
+    csum = np.zeros(pts.shape[0])
+    c.fluid.sums(c.kern, pts, np.zeros((sim.state.n, 0)), csum, np.zeros((pts.shape[0], 0)))
+    return csum
+
+
+def probe(sim, points, quantity: str) -> np.ndarray:
+    """The Shepard-interpolated ``quantity`` at ``points`` ((n, dim) m): (n,) or (n, dim) for velocity,
+    in :data:`UNITS`; NaN where the fluid fraction is below :data:`VALID_FRACTION` (module docstring)."""
+    check_quantity(quantity)
+    pts = _points(sim, points)
+    c = _cache(sim)
+    s = sim.state
+    n = pts.shape[0]
+    if quantity == "pressure":
+        vals = s.p.reshape(-1, 1)
+    elif quantity == "density":
+        vals = s.rho.reshape(-1, 1)
+    else:
+        vals = s.v
+    vals = np.ascontiguousarray(vals, dtype=np.float64)
+    csum = np.zeros(n)
+    num = np.zeros((n, vals.shape[1]))
+    c.fluid.sums(c.kern, pts, vals, csum, num)
+    valid = csum >= VALID_FRACTION
+    denom = csum.copy()
+    if quantity == "pressure":
+        bnd, pb = _boundary(sim, c)
+        if bnd is not None:
+            bnd.sums(c.kern, pts, pb, denom, num)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = num / denom[:, None]
+    out[~valid] = np.nan
+    if quantity == "speed":
+        return np.sqrt(np.einsum("ij,ij->i", out, out))
+    if quantity in VECTOR_QUANTITIES:
+        return out
+    return out[:, 0]
+
+
+def _lines(sim, lines) -> np.ndarray:
+    ln = np.asarray(lines, dtype=np.float64)
+    if ln.ndim == 2:
+        ln = ln.reshape(1, *ln.shape)
+    if ln.ndim != 3 or ln.shape[1] != 2 or ln.shape[2] != sim.dim:
+        raise ValueError(f"lines must have shape (n, 2, {sim.dim}) (start and end points), got {np.shape(lines)}")
+    return ln
+
+
+def gauge_samples(sim, start, end) -> np.ndarray:
+    """The distances along [start, end] where a gauge samples c(s): spacing <= dx / 4, both ends included."""
+    length = float(np.linalg.norm(np.asarray(end, float) - np.asarray(start, float)))
+    ds = sim.params.particle_spacing / GAUGE_SAMPLES_PER_DX
+    count = max(2, int(math.ceil(length / ds)) + 1)
+    return np.linspace(0.0, length, count)
+
+
+def level_from_profile(s: np.ndarray, c: np.ndarray, fraction: float = LEVEL_FRACTION) -> float:
+    """The distance of the last wet-to-dry crossing of c through ``fraction`` along s (0: all dry,
+    s[-1]: wet at the end), linear between the two samples around it."""
+    wet = c >= fraction
+    if not wet.any():
+        return 0.0
+    if wet[-1]:
+        return float(s[-1])
+    i = int(np.flatnonzero(wet[:-1] & ~wet[1:])[-1])
+    t = (c[i] - fraction) / (c[i] - c[i + 1])
+    return float(s[i] + t * (s[i + 1] - s[i]))
+
+
+def water_level(sim, lines) -> np.ndarray:
+    """Water level (m from each line's start) along segments ``lines`` ((n, 2, dim): start, end)."""
+    ln = _lines(sim, lines)
+    out = np.zeros(ln.shape[0])
+    if ln.shape[0] == 0:
+        return out
+    profiles = []
+    for a, b in ln:
+        s = gauge_samples(sim, a, b)
+        length = s[-1]
+        u = (b - a) / length if length > 0 else np.zeros_like(a)
+        profiles.append((s, a + s[:, None] * u))
+    pts = np.concatenate([p for _, p in profiles])
+    cs = fluid_fraction(sim, pts)
+    k = 0
+    for i, (s, _) in enumerate(profiles):
+        out[i] = level_from_profile(s, cs[k:k + s.shape[0]])
+        k += s.shape[0]
+    return out
