@@ -310,3 +310,97 @@ def water_level(sim, lines) -> np.ndarray:
         out[i] = level_from_profile(s, cs[k:k + s.shape[0]])
         k += s.shape[0]
     return out
+
+
+# --- sensor sets: the scene's [[probe]] and [[gauge]] entries, sampled on their schedules -------------
+
+AXES = "xyz"
+
+
+def _due(entry: dict, step: int, time: float, prev_time: float | None) -> bool:
+    """Every step by default; ``every`` N: steps that are multiples of N; ``rate`` f Hz: the first step
+    at or past each multiple of 1/f (and the first state sampled). Depends only on the step, its time
+    and the previous step's time, so a resumed run samples the same steps as an uninterrupted one."""
+    if "every" in entry:
+        return step % int(entry["every"]) == 0
+    if "rate" in entry:
+        if prev_time is None:
+            return True
+        f = float(entry["rate"])
+        return math.floor(time * f + 1e-9) > math.floor(prev_time * f + 1e-9)
+    return True
+
+
+@dataclass
+class Column:
+    """One output column: a probe's quantity (one component of a vector) or a gauge's level."""
+
+    sensor: str  # the probe's or gauge's (safe) name
+    quantity: str  # pressure, velocity, speed, density, level
+    component: int  # -1 for a scalar
+    unit: str
+
+    @property
+    def header(self) -> str:
+        comp = f"_{AXES[self.component]}" if self.component >= 0 else ""
+        return f"{self.sensor}_{self.quantity}{comp}_{self.unit}"
+
+
+class SensorSet:
+    """The scene's probes and gauges for one simulation; :meth:`sample` gives one row per kind.
+
+    ``probes``: dicts with name, point, quantity (a list), optional rate (Hz) or every (steps);
+    ``gauges``: name, start, end, rate/every (scenes/scene.py validates them).
+    """
+
+    def __init__(self, dim: int, probes: list[dict], gauges: list[dict]):
+        self.dim = dim
+        self.probes = [dict(p, quantity=[p["quantity"]] if isinstance(p["quantity"], str) else list(p["quantity"]))
+                       for p in probes]
+        self.gauges = [dict(g) for g in gauges]
+        for p in self.probes:
+            for q in p["quantity"]:
+                check_quantity(q)
+        self.probe_columns: list[Column] = []
+        self._probe_slots: list[tuple[int, str, int]] = []  # (probe index, quantity, first column)
+        for i, p in enumerate(self.probes):
+            for q in p["quantity"]:
+                self._probe_slots.append((i, q, len(self.probe_columns)))
+                comps = range(dim) if q in VECTOR_QUANTITIES else [-1]
+                self.probe_columns += [Column(p["name"], q, c, UNITS[q]) for c in comps]
+        self.gauge_columns = [Column(g["name"], "level", -1, LEVEL_UNIT) for g in self.gauges]
+
+    @classmethod
+    def from_scene(cls, scene) -> "SensorSet | None":
+        """The scene's sensors, or None if it has none."""
+        probes, gauges = getattr(scene, "probes", []), getattr(scene, "gauges", [])
+        return cls(scene.dim, probes, gauges) if probes or gauges else None
+
+    def sample(self, sim, prev_time: float | None) -> tuple[list | None, list | None]:
+        """(probe row, gauge row) for the current state: one value per column (NaN: invalid, None: that
+        sensor is not due at this step); a row is None where no sensor of its kind is due."""
+        step, time = sim.state.step, sim.state.time
+        prow = grow = None
+        due_p = [i for i, p in enumerate(self.probes) if _due(p, step, time, prev_time)]
+        if due_p:
+            prow = [None] * len(self.probe_columns)
+            due = set(due_p)
+            by_q: dict[str, list[tuple[int, int]]] = {}
+            for i, q, col in self._probe_slots:
+                if i in due:
+                    by_q.setdefault(q, []).append((i, col))
+            for q, slots in by_q.items():
+                pts = np.array([self.probes[i]["point"] for i, _ in slots], dtype=np.float64)
+                vals = probe(sim, pts, q)
+                for (_, col), v in zip(slots, vals):
+                    if np.ndim(v):
+                        prow[col:col + len(v)] = [float(c) for c in v]
+                    else:
+                        prow[col] = float(v)
+        due_g = [i for i, g in enumerate(self.gauges) if _due(g, step, time, prev_time)]
+        if due_g:
+            grow = [None] * len(self.gauges)
+            lines = np.array([[self.gauges[i]["start"], self.gauges[i]["end"]] for i in due_g], dtype=np.float64)
+            for i, v in zip(due_g, water_level(sim, lines)):
+                grow[i] = float(v)
+        return prow, grow

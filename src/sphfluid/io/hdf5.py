@@ -14,6 +14,8 @@ dataset with time as the first axis; rows are in particle-id order)::
     /fields/v     (T, n, dim)                                 the solver's own ones included
     /fields/rho   (T, n)
     ...
+    /probes/NAME, /gauges/NAME   a run's probe and gauge series, where its scene has any
+                                 (time, step, one dataset per quantity with its unit; io/sensors.py)
 
 Each dataset is chunked one frame per chunk and gzip-compressed (level 1), readable
 by any HDF5 tool. Read a frame with ``f["fields/x"][k]`` and its time with ``f["time"][k]``.
@@ -141,6 +143,16 @@ class Hdf5Writer:
             f[name].resize((length,))
         for ds in f["fields"].values():
             ds.resize((length, *ds.shape[1:]))
+
+    def add_series(self, write) -> None:
+        """``write(h5file)`` adds the probe and gauge groups (io/sensors.py) before the file is closed."""
+        if self.file is None:
+            return
+        try:
+            write(self.file)
+            self.file.flush()
+        except OSError as exc:
+            raise OutputError(self.partial, os_reason(exc)) from exc
 
     def close(self, sim) -> None:
         if self.file is None:

@@ -15,6 +15,8 @@ A run folder holds::
                           at Ctrl-C and at the end; `sphfluid resume RUN_DIR` continues from it
     run.log               the run's log (INFO and up; appended to by every resume)
     last_good_state.npz   only after an unstable run: the last state the guard accepted
+    probes.csv            only for a scene with [[probe]] entries: the probes' samples (io/sensors.py)
+    gauges.csv            only for a scene with [[gauge]] entries: the water levels
 
 ``summary.json`` is written with status "running" when the run starts and rewritten at
 the end with "completed", "unstable", "interrupted" or "failed", so a folder whose run was
@@ -53,6 +55,7 @@ from ..guard import UnstableSimulation
 from ..logs import RUN_LOG_FILE, get_logger, run_log
 from . import checkpoint as _checkpoint
 from . import formats as _formats
+from . import sensors as _sensors
 
 SCENE_FILE = "scene.toml"
 SUMMARY_FILE = "summary.json"
@@ -223,6 +226,13 @@ class RunFolder:
         self.frames_written += 1
         self.last_frame_step = sim.state.step
         return index
+
+    def write_series(self, write) -> None:
+        """Let every writer that stores series (the HDF5 file) take them: ``write(h5file)``."""
+        for w in self._writers:
+            add = getattr(w, "add_series", None)
+            if add is not None:
+                add(write)
 
     def close_writers(self, sim, resumable: bool = False) -> None:
         """Finish every writer. ``resumable`` (an interrupted run): writers that can keep
@@ -594,15 +604,23 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
                          "depend on it)", saved.get("threads"), parallel.threads())
         folder.write_summary(summary(RUNNING))
         interrupted_by_flag = False
+        sensors = None
         try:
             with _InterruptFlag() as interrupt:
                 folder.open_writers(sim, plan.formats)
+                # probes.csv / gauges.csv: a resume drops the rows after its checkpoint's step
+                sensors = _sensors.RunSensors.for_run(sim, folder.path,
+                                                      None if resumed_from is None else sim.step_count)
                 if resumed_from is None:
+                    if sensors is not None:
+                        sensors.sample(sim, None)
                     folder.write_frame(sim)
                     checkpoint(RUNNING)  # a run killed from here on can always be resumed
 
                 def after_step(s, stats):
                     watch.observe(s, stats)
+                    if sensors is not None:  # before a checkpoint of this step: its rows precede it
+                        sensors.sample(s, s.time - stats.dt)
                     if schedule.due(s.time, stats.dt):
                         folder.write_frame(s)
                         schedule.advance(s.time, stats.dt)
@@ -652,6 +670,9 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
         finally:
             if progress is not None:
                 progress.close()
+            if sensors is not None:
+                sensors.close()
+                folder.write_series(sensors.write_hdf5)
             folder.close_writers(sim, resumable=status == INTERRUPTED)
         watch.report()
         final = summary(status, message)

@@ -32,6 +32,19 @@ obstacles, solver, parameter overrides, end time and output settings. Format::
     frame_rate = 30.0             # frames per simulated second written by `sphfluid run`
     formats = ["npz"]
 
+    [[probe]]                     # any number: a point sampled during `sphfluid run` (probes.csv)
+    name = "wall_p1"              # letters, digits, _ and - (others become _); default probeK
+    point = [1.6, 0.05]           # m, inside the domain (a point on a wall is a wall sensor)
+    quantity = ["pressure", "velocity"]   # one or a list of: pressure, velocity, speed, density
+    rate = 1000.0                 # optional: samples per simulated second (Hz); or every = N steps;
+                                  # neither: every step
+
+    [[gauge]]                     # any number: water level along a segment (gauges.csv)
+    name = "h1"
+    start = [0.3, 0.0]            # m, the level is measured from here ...
+    end = [0.3, 1.0]              # ... towards here; both inside the domain
+    rate = 100.0                  # optional, as for probes
+
 Unknown keys anywhere are errors, so a typo never silently falls back to a default.
 """
 
@@ -39,6 +52,7 @@ from __future__ import annotations
 
 import copy
 import math
+import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,17 +62,21 @@ import numpy as np
 import tomli_w
 
 from .. import params as P
+from .. import probes as _probes
 from .. import solvers
 from ..boundary.geometry import Geometry
 
 TOP_KEYS = {"name", "description", "dimension", "solver", "end_time", "domain", "fluid", "obstacle", "parameters",
-            "output"}
+            "output", "probe", "gauge"}
 OUTPUT_KEYS = {"frame_rate", "formats"}
 FLUID_SHAPES = {2: {"box": ("lower", "upper"), "circle": ("center", "radius")},
                 3: {"box": ("lower", "upper"), "sphere": ("center", "radius")}}
 OBSTACLE_SHAPES = {2: {"box": ("lower", "upper"), "circle": ("center", "radius"), "polygon": ("vertices",)},
                    3: {"box": ("lower", "upper"), "sphere": ("center", "radius"), "plane": ("point", "normal")}}
 KNOWN_FORMATS = ("npz",)
+PROBE_KEYS = {"name", "point", "quantity", "rate", "every"}
+GAUGE_KEYS = {"name", "start", "end", "rate", "every"}
+PROBE_QUANTITIES = _probes.QUANTITIES  # what a probe may measure (units: sphfluid/probes.py UNITS)
 
 
 class SceneError(ValueError):
@@ -97,6 +115,8 @@ class Scene:
     formats: list[str] = field(default_factory=lambda: ["npz"])
     description: str = ""
     source: str = "<scene>"
+    probes: list[dict] = field(default_factory=list)  # {name, point, quantity: [..], rate?, every?}
+    gauges: list[dict] = field(default_factory=list)  # {name, start, end, rate?, every?}
 
     # --- geometry --------------------------------------------------------------------
     def geometry(self) -> Geometry:
@@ -129,6 +149,10 @@ class Scene:
         }
         if not d["obstacle"]:
             del d["obstacle"]
+        if self.probes:
+            d["probe"] = [_plain(p) for p in self.probes]
+        if self.gauges:
+            d["gauge"] = [_plain(g) for g in self.gauges]
         return d
 
     def to_toml(self, params: dict[str, Any] | None = None) -> str:
@@ -228,11 +252,78 @@ def from_dict(table: dict, source: str = "<dict>", default_name: str = "scene") 
         if f not in known:
             raise SceneError(source, "output.formats", f"unknown format {f!r}; choose from {', '.join(known)}")
 
+    probe_list, gauge_list = _sensors(v, table, dim, lower, upper)
     scene = Scene(name=name, dim=dim, solver=solver, end_time=end_time, domain_lower=lower, domain_upper=upper,
                   fluids=fluids, obstacles=obstacles, parameters=parameters, frame_rate=frame_rate,
-                  formats=list(formats), description=description, source=source)
+                  formats=list(formats), description=description, source=source, probes=probe_list,
+                  gauges=gauge_list)
     _check_geometry(scene)
     return scene
+
+
+def safe_name(name: str) -> str:
+    """A sensor name usable in file and column names: letters, digits, _ and - kept, the rest _."""
+    return re.sub(r"[^A-Za-z0-9_-]", "_", name)
+
+
+def _sensors(v: "_Validator", table: dict, dim: int, lower, upper) -> tuple[list[dict], list[dict]]:
+    """[[probe]] and [[gauge]] entries: names made safe and unique, points inside the domain."""
+    lo, hi = np.array(lower), np.array(upper)
+    seen: dict[str, str] = {}
+    out: dict[str, list[dict]] = {"probe": [], "gauge": []}
+    for key, allowed, points in (("probe", PROBE_KEYS, ("point",)), ("gauge", GAUGE_KEYS, ("start", "end"))):
+        items = table.get(key, [])
+        if isinstance(items, dict):
+            items = [items]
+        if not isinstance(items, list):
+            v.fail(key, f"must be an array of tables ([[{key}]])")
+        for k, item in enumerate(items):
+            where = f"{key}[{k}]."
+            if not isinstance(item, dict):
+                v.fail(f"{key}[{k}]", "must be a table")
+            v.keys(item, allowed, where)
+            raw = item.get("name", f"{key}{k}")
+            if not isinstance(raw, str):
+                v.fail(where + "name", f"must be a string, got {raw!r}")
+            name = safe_name(raw.strip())
+            if not name:
+                v.fail(where + "name", "must not be empty")
+            if name in seen:
+                v.fail(where + "name", f"{name!r} is already the name of {seen[name]} (names must be unique "
+                                       "among probes and gauges, after unsafe characters become _)")
+            seen[name] = f"{key}[{k}]"
+            res: dict[str, Any] = {"name": name}
+            for pkey in points:
+                pt = v.vector(item, pkey, dim, where)
+                if np.any(np.array(pt) < lo) or np.any(np.array(pt) > hi):
+                    v.fail(where + pkey, f"{list(pt)} lies outside the domain [{list(lower)}, {list(upper)}]")
+                res[pkey] = pt
+            if key == "gauge" and res["start"] == res["end"]:
+                v.fail(where + "end", "must differ from start (a gauge measures along the segment start -> end)")
+            if key == "probe":
+                if "quantity" not in item:
+                    v.fail(where + "quantity", f"missing; one or a list of: {', '.join(PROBE_QUANTITIES)}")
+                q = item["quantity"]
+                qs = [q] if isinstance(q, str) else q
+                if not isinstance(qs, list) or not qs or not all(isinstance(x, str) for x in qs):
+                    v.fail(where + "quantity", f"must be a name or a non-empty list of names, got {q!r}")
+                for x in qs:
+                    if x not in PROBE_QUANTITIES:
+                        v.fail(where + "quantity", f"unknown quantity {x!r}; choose from {', '.join(PROBE_QUANTITIES)}")
+                if len(set(qs)) != len(qs):
+                    v.fail(where + "quantity", f"names a quantity twice: {qs!r}")
+                res["quantity"] = list(qs)
+            if "rate" in item and "every" in item:
+                v.fail(where + "every", "give rate (Hz) or every (steps), not both")
+            if "rate" in item:
+                res["rate"] = v.number(item, "rate", None, low=0.0, strict_low=True, prefix=where)
+            if "every" in item:
+                n = item["every"]
+                if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+                    v.fail(where + "every", f"must be a whole number of steps >= 1, got {n!r}")
+                res["every"] = n
+            out[key].append(res)
+    return out["probe"], out["gauge"]
 
 
 def _check_geometry(scene: Scene) -> None:
