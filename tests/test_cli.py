@@ -166,6 +166,9 @@ BROKEN = {
     "3D shape in 2D": (VALID + '[[obstacle]]\nshape = "sphere"\ncenter = [0.5, 0.5]\nradius = 0.1\n',
                        "obstacle[0].shape"),
     "unknown solver": ('solver = "sph9000"\n' + VALID, "solver"),
+    "probe outside the domain": (VALID + '[[probe]]\npoint = [0.5, 1.2]\nquantity = "pressure"\n', "probe[0].point"),
+    "gauge point of the wrong length": (VALID + '[[gauge]]\nstart = [0.5, 0.0, 0.0]\nend = [0.5, 1.0]\n',
+                                        "gauge[0].start"),
 }
 
 

@@ -420,3 +420,139 @@ def test_full_disk_keeps_earlier_frames(fmt, target, tmp_path, monkeypatch):
         from sphfluid.io.vtk import read_pvd
 
         assert [e[1] for e in read_pvd(tmp_path / "vtk" / "particles.pvd")] == ["frame_00000.vtu", "frame_00001.vtu"]
+
+
+# --- probes.csv, gauges.csv and their HDF5 groups (io/sensors.py) -------------------------------------
+
+SENSOR_SCENE = """\
+dimension = 2
+solver = "dfsph"
+end_time = 1.0
+[domain]
+lower = [0.0, 0.0]
+upper = [0.2, 0.4]
+[[fluid]]
+shape = "box"
+lower = [0.0, 0.0]
+upper = [0.2, 0.12]
+[parameters]
+particle_spacing = 0.02
+[[probe]]
+name = "wall p1"
+point = [0.0, 0.03]
+quantity = ["pressure", "velocity"]
+[[probe]]
+name = "air"
+point = [0.1, 0.35]
+quantity = "speed"
+[[probe]]
+name = "fast"
+point = [0.1, 0.05]
+quantity = "density"
+rate = 250.0
+[[gauge]]
+name = "h1"
+start = [0.1, 0.0]
+end = [0.1, 0.4]
+every = 2
+"""
+
+
+def _sensor_sim():
+    from sphfluid.scenes import loads  # noqa: PLC0415
+
+    return sphfluid.Simulation(loads(SENSOR_SCENE, source="sensors.toml"))
+
+
+def _csv(path: Path) -> tuple[list[str], list[list[str]]]:
+    import csv  # noqa: PLC0415
+
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], rows[1:]
+
+
+def test_probe_and_gauge_series_in_the_run_folder(tmp_path):
+    _needs("hdf5")
+    import h5py  # noqa: PLC0415
+
+    from sphfluid.io.run import run_headless  # noqa: PLC0415
+
+    sim = _sensor_sim()
+    res = run_headless(sim, tmp_path / "run", steps=30, formats=["npz", "hdf5"])
+    assert res.status == "completed"
+    header, rows = _csv(tmp_path / "run" / "probes.csv")
+    assert header == ["time_s", "step", "wall_p1_pressure_Pa", "wall_p1_velocity_x_m/s", "wall_p1_velocity_y_m/s",
+                      "air_speed_m/s", "fast_density_kg/m^3"]
+    assert [int(r[1]) for r in rows] == list(range(31))  # every step by default, step 0 included
+    assert all(r[5] == "nan" for r in rows)  # a point in the air: NaN, not 0
+    # the last row is what the API reads off the final state
+    last = [float(c) for c in rows[-1][2:5]]
+    np.testing.assert_allclose(last[0], sim.probe([[0.0, 0.03]], "pressure")[0], rtol=1e-15)
+    np.testing.assert_allclose(last[1:], sim.probe([[0.0, 0.03]], "velocity")[0], rtol=1e-15)
+    # rate = 250 Hz: the first step at or past each multiple of 4 ms, and only those
+    times = np.array([float(r[0]) for r in rows])
+    sampled = [r[6] != "" for r in rows]
+    expected = [k == 0 or np.floor(times[k] * 250 + 1e-9) > np.floor(times[k - 1] * 250 + 1e-9)
+                for k in range(len(rows))]
+    assert sampled == expected and 1 < sum(sampled) < len(rows)
+    for r, s in zip(rows, sampled):
+        if s:
+            assert 900.0 < float(r[6]) < 1100.0
+    gheader, grows = _csv(tmp_path / "run" / "gauges.csv")
+    assert gheader == ["time_s", "step", "h1_level_m"]
+    assert [int(r[1]) for r in grows] == list(range(0, 31, 2))
+    for r in grows:  # a still tank: the fill height within the lattice spacing
+        assert abs(float(r[2]) - 0.12) < 0.02
+    with h5py.File(tmp_path / "run" / "particles.h5") as f:
+        p = f["probes/wall_p1"]
+        assert p["pressure"].attrs["unit"] == "Pa" and p["velocity"].attrs["unit"] == "m/s"
+        assert p["velocity"].shape == (31, 2) and p["time"].attrs["unit"] == "s"
+        np.testing.assert_array_equal(p["pressure"][:], [float(r[2]) for r in rows])
+        np.testing.assert_array_equal(p["step"][:], np.arange(31))
+        np.testing.assert_array_equal(p.attrs["point"], [0.0, 0.03])
+        fast = f["probes/fast"]
+        assert fast["density"].attrs["unit"] == "kg/m^3" and fast.attrs["rate_Hz"] == 250.0
+        assert fast["density"].shape == (sum(sampled),)
+        assert np.all(np.isnan(f["probes/air/speed"][:]))
+        g = f["gauges/h1"]
+        assert g["level"].attrs["unit"] == "m"
+        np.testing.assert_array_equal(g["level"][:], [float(r[2]) for r in grows])
+        np.testing.assert_array_equal(g.attrs["start"], [0.1, 0.0])
+
+
+def test_resume_continues_the_series_without_duplicates_or_gaps(tmp_path):
+    """A run stopped without a new checkpoint (the rows after its last checkpoint are on disk, the
+    last one torn by the kill) and resumed writes the uninterrupted run's series, byte for byte."""
+    _needs("hdf5")
+    import h5py  # noqa: PLC0415
+
+    from sphfluid.io.run import resume_headless, run_headless  # noqa: PLC0415
+
+    ref = run_headless(_sensor_sim(), tmp_path / "ref", steps=40, formats=["hdf5"], checkpoint_every=10)
+    assert ref.status == "completed"
+
+    class StopAt25:
+        def update(self, sim):
+            if sim.step_count == 25:
+                raise KeyboardInterrupt  # a second Ctrl-C: no checkpoint of this state
+
+        def close(self):
+            pass
+
+    run = tmp_path / "run"
+    first = run_headless(_sensor_sim(), run, steps=40, formats=["hdf5"], checkpoint_every=10, progress=StopAt25())
+    assert first.status == "interrupted"
+    _, rows = _csv(run / "probes.csv")
+    assert int(rows[-1][1]) == 25  # rows past the checkpoint (step 20) are on disk
+    with open(run / "gauges.csv", "a") as fh:
+        fh.write("0.0421,2")  # a row torn by a kill
+    again = resume_headless(run)
+    assert again.status == "completed"
+    for name in ("probes.csv", "gauges.csv"):
+        assert (run / name).read_bytes() == (tmp_path / "ref" / name).read_bytes(), name
+    _, rows = _csv(run / "probes.csv")
+    assert [int(r[1]) for r in rows] == list(range(41))
+    with h5py.File(run / "particles.h5") as f, h5py.File(tmp_path / "ref" / "particles.h5") as g:
+        for key in ("probes/wall_p1/pressure", "probes/fast/step", "gauges/h1/level"):
+            np.testing.assert_array_equal(f[key][:], g[key][:])

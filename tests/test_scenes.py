@@ -105,6 +105,33 @@ MISTAKES = [
     ("frame rate zero", BASE_2D + "[output]\nframe_rate = 0.0\n", "output.frame_rate"),
     ("unknown output format", BASE_2D + "[output]\nformats = ['gif89']\n", "output.formats"),
     ("unknown output key", BASE_2D + "[output]\nfolder = 'x'\n", "output.folder"),
+    # [[probe]] and [[gauge]] (sphfluid/probes.py)
+    ("probe point outside the domain", BASE_2D + "[[probe]]\npoint = [0.5, 1.5]\nquantity = 'pressure'\n",
+     "probe[0].point"),
+    ("probe point of the wrong length", BASE_2D + "[[probe]]\npoint = [0.5, 0.1, 0.0]\nquantity = 'pressure'\n",
+     "probe[0].point"),
+    ("probe without a point", BASE_2D + "[[probe]]\nquantity = 'pressure'\n", "probe[0].point"),
+    ("probe without a quantity", BASE_2D + "[[probe]]\npoint = [0.5, 0.1]\n", "probe[0].quantity"),
+    ("unknown probe quantity", BASE_2D + "[[probe]]\npoint = [0.5, 0.1]\nquantity = ['pressure', 'vorticity']\n",
+     "probe[0].quantity"),
+    ("probe quantity twice", BASE_2D + "[[probe]]\npoint = [0.5, 0.1]\nquantity = ['speed', 'speed']\n",
+     "probe[0].quantity"),
+    ("unknown probe key", BASE_2D + "[[probe]]\npoint = [0.5, 0.1]\nquantity = 'pressure'\ncolour = 'red'\n", "probe[0].colour"),
+    ("probe rate zero", BASE_2D + "[[probe]]\npoint = [0.5, 0.1]\nquantity = 'pressure'\nrate = 0.0\n", "probe[0].rate"),
+    ("probe every not whole", BASE_2D + "[[probe]]\npoint = [0.5, 0.1]\nquantity = 'pressure'\nevery = 2.5\n", "probe[0].every"),
+    ("probe rate and every", BASE_2D + "[[probe]]\npoint = [0.5, 0.1]\nquantity = 'pressure'\nrate = 10.0\nevery = 2\n", "probe[0].every"),
+    ("probe name not a string", BASE_2D + "[[probe]]\npoint = [0.5, 0.1]\nquantity = 'pressure'\nname = 3\n", "probe[0].name"),
+    ("duplicate sensor names", BASE_2D + "[[probe]]\npoint = [0.5, 0.1]\nquantity = 'pressure'\nname = 'a b'\n[[gauge]]\nname = 'a/b'\n"
+                                         "start = [0.5, 0.0]\nend = [0.5, 1.0]\n", "gauge[0].name"),
+    ("second probe wrong", BASE_2D + "[[probe]]\npoint = [0.5, 0.1]\nquantity = 'pressure'\n[[probe]]\npoint = [0.5, 0.1]\nquantity = 'pressure'\n".replace("0.1]\nquantity = 'pressure'\n[[probe]]\npoint = [0.5, 0.1]",
+                                                           "0.1]\nquantity = 'pressure'\n[[probe]]\npoint = [-0.5, 0.1]"),
+     "probe[1].point"),
+    ("gauge end outside", BASE_2D + "[[gauge]]\nstart = [0.5, 0.0]\nend = [0.5, 1.01]\n", "gauge[0].end"),
+    ("gauge without a start", BASE_2D + "[[gauge]]\nend = [0.5, 1.0]\n", "gauge[0].start"),
+    ("gauge of zero length", BASE_2D + "[[gauge]]\nstart = [0.5, 0.5]\nend = [0.5, 0.5]\n", "gauge[0].end"),
+    ("gauge with a quantity", BASE_2D + "[[gauge]]\nstart = [0.5, 0.0]\nend = [0.5, 1.0]\nquantity = 'level'\n",
+     "gauge[0].quantity"),
+    ("probe not a table", "probe = 3\n" + BASE_2D, "probe"),
 ]
 
 
@@ -279,3 +306,29 @@ def test_scene_round_trips_with_every_feature():
     # to_toml(params) writes the resolved parameters instead of the file's own
     resolved = loads(scene.to_toml({"viscosity": 7.0}), source="r.toml")
     assert resolved.parameters == {"viscosity": 7.0}
+
+
+def test_probes_and_gauges_round_trip_with_safe_names():
+    text = BASE_2D + """
+[[probe]]
+name = "wall p1 (left)"
+point = [0.0, 0.05]
+quantity = ["pressure", "velocity"]
+rate = 200.0
+[[probe]]
+point = [0.25, 0.25]
+quantity = "density"
+every = 3
+[[gauge]]
+name = "h1"
+start = [0.3, 0.0]
+end = [0.3, 1.0]
+"""
+    scene = loads(text, source="x.toml")
+    assert [p["name"] for p in scene.probes] == ["wall_p1__left_", "probe1"]
+    assert scene.probes[0]["quantity"] == ["pressure", "velocity"] and scene.probes[1]["quantity"] == ["density"]
+    assert scene.probes[0]["rate"] == 200.0 and scene.probes[1]["every"] == 3
+    assert scene.gauges == [{"name": "h1", "start": (0.3, 0.0), "end": (0.3, 1.0)}]
+    again = loads(scene.to_toml(), source="again.toml")
+    assert again.probes == scene.probes and again.gauges == scene.gauges
+    assert "probe" not in loads(BASE_2D).to_dict()  # scenes without sensors write no empty tables
