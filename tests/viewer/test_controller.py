@@ -150,3 +150,63 @@ def test_switching_solver_gives_it_its_own_defaults_and_keeps_what_was_set():
     assert c.advance() == 2 and c.error is None
     c.reset_parameters()
     assert c.switch_solver("dfsph") and c.sim.params.time_step == 2e-3  # defaults stay defaults after a reset
+
+
+SENSOR_SCENE = """\
+dimension = 2
+solver = "dfsph"
+[domain]
+lower = [0.0, 0.0]
+upper = [0.4, 0.4]
+[[fluid]]
+shape = "box"
+lower = [0.0, 0.0]
+upper = [0.4, 0.1]
+[parameters]
+particle_spacing = 0.02
+[[probe]]
+name = "floor"
+point = [0.2, 0.0]
+quantity = ["pressure", "velocity"]
+[[probe]]
+name = "air"
+point = [0.2, 0.35]
+quantity = "density"
+[[gauge]]
+name = "h1"
+start = [0.2, 0.0]
+end = [0.2, 0.4]
+rate = 10.0
+"""
+
+
+def test_probe_and_gauge_series_are_exposed_and_bounded():
+    from sphfluid.scenes import loads
+
+    sim = sphfluid.Simulation(loads(SENSOR_SCENE, source="sensors.toml"))
+    c = ViewerController(sim, substeps=2)
+    c.sensor_history.capacity = 5  # a small bound, to see it hold
+    c._rebuilt()
+    for _ in range(8):
+        c.advance()
+    h = c.sensor_history
+    assert len(h) == 5 and all(len(b) == 5 for b in h.values)  # one sample per frame, the oldest dropped
+    series = {name: (unit, v) for name, unit, v in h.series()}
+    assert list(series) == ["floor_pressure_Pa", "floor_velocity_x_m/s", "floor_velocity_y_m/s", "air_density_kg/m^3",
+                            "h1_level_m"]
+    assert series["floor_pressure_Pa"][0] == "Pa" and series["h1_level_m"][0] == "m"
+    np.testing.assert_allclose(h.times()[-1], sim.time)
+    # the newest sample is the state on screen; the gauge is sampled every frame, whatever its file rate
+    assert series["floor_pressure_Pa"][1][-1] == sim.probe([[0.2, 0.0]], "pressure")[0]
+    assert series["h1_level_m"][1][-1] == sim.water_level([[[0.2, 0.0], [0.2, 0.4]]])[0]
+    assert abs(series["h1_level_m"][1][-1] - 0.1) < 0.02  # still water, 0.1 m deep (lattice spacing 0.02 m)
+    assert np.all(np.isnan(series["air_density_kg/m^3"][1]))
+    assert h.markers() == [("probe", "floor", ((0.2, 0.0),)), ("probe", "air", ((0.2, 0.35),)),
+                           ("gauge", "h1", ((0.2, 0.0), (0.2, 0.4)))]
+    groups = c.figures.get(c)["plot_sensors"]
+    assert set(groups) == {"Pa", "m/s", "kg/m^3", "m"} and len(groups["m/s"][1]) == 2
+    assert groups["Pa"][0].shape == (5,)
+    # a built-in scene has no sensors: nothing sampled, nothing marked
+    assert c.switch_scene("dam-break")
+    c.advance()
+    assert c.sensor_history.series() == [] and c.sensor_history.markers() == []

@@ -535,6 +535,22 @@ class ViewerApp:
             items["circle"] = OverlayItem(key=(cx, cy, rad, col, alpha),
                                           boxes=((cx - rad - 2, cy - rad - 2, cx + rad + 2, cy + rad + 2),),
                                           draw=_circle_drawer((cx, cy), rad, (*col, alpha)))
+        items.update(self._sensor_items(ox, oy))
+        return items
+
+    def _sensor_items(self, ox: float, oy: float) -> dict[str, OverlayItem]:
+        """A marker at every probe point and a line along every gauge, with their names (overlay.py)."""
+        items: dict[str, OverlayItem] = {}
+        rgba = (1.0, 0.35, 0.85, 0.95)
+        for kind, name, pts in self.controller.sensor_history.markers():
+            px = [tuple(round(float(v), 1) for v in self.camera.world_to_screen(np.asarray(p, float)))
+                  for p in pts]
+            px = [(ox + a, oy + b) for a, b in px]
+            xs, ys = [p[0] for p in px], [p[1] for p in px]
+            box = (min(xs) - 6, min(ys) - 6, max(xs) + 6 + imgui.calc_text_size(name).x,
+                   max(ys) + 6 + imgui.get_text_line_height())
+            items[f"{kind} {name}"] = OverlayItem(key=(kind, tuple(px)), boxes=(box,),
+                                                  draw=_sensor_drawer(kind, px, name, rgba))
         return items
 
     def _window(self, title: str, draw: Callable[["ViewerApp"], None]) -> Callable[[], None]:
@@ -629,6 +645,20 @@ class ViewerApp:
 def _text_drawer(pos, rgba, text: str) -> Callable[[object], None]:
     def draw(dl) -> None:
         dl.add_text(imgui.ImVec2(*pos), imgui.get_color_u32(imgui.ImVec4(*rgba)), text)
+    return draw
+
+
+def _sensor_drawer(kind: str, px, name: str, rgba) -> Callable[[object], None]:
+    def draw(dl) -> None:
+        col = imgui.get_color_u32(imgui.ImVec4(*rgba))
+        if kind == "probe":
+            (x, y), = px
+            dl.add_rect(imgui.ImVec2(x - 4, y - 4), imgui.ImVec2(x + 4, y + 4), col, rounding=0.0, thickness=2.0)
+        else:
+            (x0, y0), (x1, y1) = px
+            dl.add_line(imgui.ImVec2(x0, y0), imgui.ImVec2(x1, y1), col, 2.0)
+            x, y = x0, y0
+        dl.add_text(imgui.ImVec2(x + 6, y + 4), col, name)
     return draw
 
 

@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from .. import params as _params
+from .. import probes as _probes
 from .. import scenes as _scenes
 from .. import solvers as _solvers
 from ..guard import UnstableSimulation
@@ -79,6 +80,50 @@ class History:
     def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return (np.fromiter(self.time, np.float64), np.fromiter(self.density_error, np.float64),
                 np.fromiter(self.kinetic_energy, np.float64))
+
+    def __len__(self) -> int:
+        return len(self.time)
+
+
+class SensorHistory:
+    """Ring buffers of the scene's probes and gauges (sphfluid/probes.py) against simulated time.
+
+    The viewer samples every sensor once per frame that stepped (its own rate, not the scene's
+    ``rate``/``every``, which set what ``sphfluid run`` writes); ``capacity`` bounds the memory.
+    """
+
+    def __init__(self, sensors: "_probes.SensorSet | None", capacity: int = 1200):
+        self.sensors = sensors
+        self.capacity = capacity
+        self.columns = ([] if sensors is None else list(sensors.probe_columns) + list(sensors.gauge_columns))
+        self.clear()
+
+    def clear(self) -> None:
+        self.time: deque[float] = deque(maxlen=self.capacity)
+        self.values: list[deque[float]] = [deque(maxlen=self.capacity) for _ in self.columns]
+
+    def sample(self, sim) -> None:
+        if self.sensors is None:
+            return
+        prow, grow = self.sensors.sample(sim, None)  # no previous time: every sensor is due
+        row = (prow or []) + (grow or [])
+        self.time.append(sim.time)
+        for buf, v in zip(self.values, row):
+            buf.append(math.nan if v is None else v)
+
+    def series(self) -> list[tuple[str, str, np.ndarray]]:
+        """(column header, unit, values) per column, oldest first; NaN where the point was dry."""
+        return [(c.header, c.unit, np.fromiter(b, np.float64)) for c, b in zip(self.columns, self.values)]
+
+    def times(self) -> np.ndarray:
+        return np.fromiter(self.time, np.float64)
+
+    def markers(self) -> list[tuple[str, str, tuple]]:
+        """What the view marks: ("probe", name, (point,)) and ("gauge", name, (start, end))."""
+        if self.sensors is None:
+            return []
+        return ([("probe", p["name"], (tuple(p["point"]),)) for p in self.sensors.probes]
+                + [("gauge", g["name"], (tuple(g["start"]), tuple(g["end"]))) for g in self.sensors.gauges])
 
     def __len__(self) -> int:
         return len(self.time)
@@ -284,6 +329,14 @@ class PanelFigures:
         s.update(frame_ms=frame * 1e3, sim_ms=sim * 1e3, draw_ms=draw * 1e3,
                  plot_time=np.ascontiguousarray(t), plot_density_error=np.ascontiguousarray(derr * 100.0),
                  plot_kinetic_energy=np.ascontiguousarray(ke))
+        # the probes and gauges, grouped by unit (one chart each): {unit: (time, [(header, values)])}
+        st = c.sensor_history.times()
+        step = -(-len(st) // self.plot_points) if len(st) > self.plot_points else 1
+        groups: dict[str, tuple[np.ndarray, list]] = {}
+        for header, unit, vals in c.sensor_history.series():
+            tt = np.ascontiguousarray(st[::-1][::step][::-1])
+            groups.setdefault(unit, (tt, []))[1].append((header, np.ascontiguousarray(vals[::-1][::step][::-1])))
+        s["plot_sensors"] = groups
         return s
 
 
@@ -301,6 +354,7 @@ class ViewerController:
         self.pending: dict[str, Any] = {}  # rebuild=True parameters, applied by reset()
         self.display = DisplaySettings(particle_scale=DEFAULT_PARTICLE_SCALE[sim.dim])
         self.history = History()
+        self.sensor_history = SensorHistory(_probes.SensorSet.from_scene(sim.scene))
         self.clock = FrameClock()
         self.figures = PanelFigures()
         self.auto_range = colormap.AutoRange()
@@ -436,6 +490,11 @@ class ViewerController:
     def _record_history(self) -> None:
         st = self.sim.last_stats
         self.history.append(self.sim.time, st.density_error_max if st else 0.0, self.sim.state.kinetic_energy())
+        try:
+            self.sensor_history.sample(self.sim)
+        except Exception as exc:  # a probe must never take the window down
+            self.notice = f"probes switched off: {type(exc).__name__}: {exc}"
+            self.sensor_history = SensorHistory(None)
 
     # --- rebuilding -----------------------------------------------------------------
     def reset(self) -> None:
@@ -514,6 +573,7 @@ class ViewerController:
 
     def _rebuilt(self) -> None:
         self.history.clear()
+        self.sensor_history = SensorHistory(_probes.SensorSet.from_scene(self.sim.scene), self.sensor_history.capacity)
         self.auto_range.reset()
         self.build_generation += 1
         self._good_values = self.sim.params.as_dict()

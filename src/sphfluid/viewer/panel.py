@@ -13,6 +13,7 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import TYPE_CHECKING
 
+import numpy as np
 from imgui_bundle import imgui, implot
 
 from .. import scenes as _scenes
@@ -273,7 +274,10 @@ def draw_stats(app: "ViewerApp") -> None:
                     imgui.text(cell)
         imgui.end_table()
     t = s["plot_time"]
-    h = max(60.0, (imgui.get_content_region_avail().y - 2 * imgui.get_text_line_height_with_spacing() - 8) / 2)
+    sensors = s.get("plot_sensors", {})
+    charts = 2 + len(sensors)
+    h = max(60.0, (imgui.get_content_region_avail().y - charts * imgui.get_text_line_height_with_spacing() - 8)
+            / charts)
     # no frame, no x grid, no mouse read-out: each is vertices and blended pixels every frame
     flags = (implot.Flags_.no_legend | implot.Flags_.no_title | implot.Flags_.no_menus | implot.Flags_.no_frame
              | implot.Flags_.no_mouse_text | implot.Flags_.no_box_select | implot.Flags_.no_inputs)
@@ -291,11 +295,32 @@ def draw_stats(app: "ViewerApp") -> None:
                     implot.plot_line(title, t, ys)  # contiguous float64 arrays (PanelFigures makes them so)
             finally:
                 implot.end_plot()
+    draw_sensor_charts(sensors, h)
+
+
+def draw_sensor_charts(groups: dict, h: float) -> None:
+    """One live chart per unit of the scene's probes and gauges (controller.SensorHistory), with a legend."""
+    flags = (implot.Flags_.no_title | implot.Flags_.no_menus | implot.Flags_.no_frame
+             | implot.Flags_.no_mouse_text | implot.Flags_.no_box_select | implot.Flags_.no_inputs)
+    for unit, (t, lines) in groups.items():
+        imgui.text_colored(DIM, f"probes and gauges [{unit}] against simulated time [s]")
+        if implot.begin_plot(f"sensors {unit}##sensors", imgui.ImVec2(-1, h), flags):
+            finite = [v[np.isfinite(v)] for _, v in lines]
+            allv = np.concatenate(finite) if finite else np.zeros(0)
+            implot.setup_axes("", "", implot.AxisFlags_.no_label | implot.AxisFlags_.no_grid_lines,
+                              implot.AxisFlags_.no_label)
+            implot.setup_axes_limits(*_limits(t, allv if allv.size else np.zeros(1)), implot.Cond_.always)
+            try:
+                if len(t) > 1:
+                    for header, ys in lines:  # NaN (a dry point) leaves a gap in the line
+                        implot.plot_line(header, t, ys)
+            finally:
+                implot.end_plot()
 
 
 def _limits(t, ys) -> tuple[float, float, float, float]:
     """Axis limits for a strip chart: all of t, and ys with 5 % headroom (a flat line gets a unit band)."""
-    if len(t) < 2:
+    if len(t) < 2 or len(ys) == 0:
         return 0.0, 1.0, 0.0, 1.0
     lo, hi = float(min(0.0, ys.min())), float(ys.max())
     pad = 0.05 * (hi - lo) if hi > lo else 0.5 * max(abs(hi), 1.0)
