@@ -179,6 +179,15 @@ def test_gauge_reads_the_fill_height(tank):
     assert sim.water_level(np.zeros((0, 2, 2))).shape == (0,)
 
 
+def test_3d_gauge_reads_the_fill_height():
+    """A 3D lattice 0.05 m deep: vertical and slanted gauges within dx (the lattice spacing)."""
+    sim = _box_sim(3, "dfsph", L=0.1, fill=0.05)
+    dx = sim.params.particle_spacing
+    lv = sim.water_level([[[0.05, 0.05, 0.0], [0.05, 0.05, 0.2]], [[0.03, 0.03, 0.0], [0.07, 0.07, 0.2]]])
+    slant = np.hypot(np.hypot(0.04, 0.04), 0.2) / 0.2  # the slanted line's length per metre of height
+    np.testing.assert_allclose(lv, [0.05, 0.05 * slant], atol=dx * slant)
+
+
 def test_level_from_profile_takes_the_last_wet_to_dry_crossing():
     s = np.arange(6.0)
     c = np.array([0.3, 0.9, 0.1, 0.8, 0.6, 0.0])  # wet again after a gap (a splash above the sheet)

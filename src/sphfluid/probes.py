@@ -150,6 +150,11 @@ class _Sorted:
 
     def __init__(self, lower, upper, h: float, x: np.ndarray, vol: np.ndarray):
         self.grid = NeighborGrid(lower, upper, h)
+        self.key = (tuple(np.asarray(lower, float)), tuple(np.asarray(upper, float)), float(h))
+        self.bin(x, vol)
+
+    def bin(self, x: np.ndarray, vol: np.ndarray) -> None:
+        """Sort new positions into the same grid (its arrays are reused from one step to the next)."""
         self.x = np.ascontiguousarray(x, dtype=np.float64)
         self.vol = np.ascontiguousarray(vol, dtype=np.float64)
         self.grid.sort(self.x)
@@ -183,7 +188,11 @@ def _cache(sim) -> _Cache:
     key = (id(s), id(s.x), s.x.ctypes.data, s.n, s.step, s.time, kern)
     if c.key != key:
         c.kern = kern
-        c.fluid = _Sorted(sim.geometry.lower, sim.geometry.upper, kern.h, s.x, s.mass / s.rho)
+        gkey = (tuple(np.asarray(sim.geometry.lower, float)), tuple(np.asarray(sim.geometry.upper, float)), kern.h)
+        if c.fluid is not None and c.fluid.key == gkey:
+            c.fluid.bin(s.x, s.mass / s.rho)
+        else:
+            c.fluid = _Sorted(sim.geometry.lower, sim.geometry.upper, kern.h, s.x, s.mass / s.rho)
         c.key = key
     return c
 
