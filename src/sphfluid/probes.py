@@ -43,6 +43,13 @@ is wet. For a half-space of fluid the kernel is symmetric, so c = 1/2 exactly at
 surface: the 0.5 crossing is the surface without a calibration. DualSPHysics' gauges use the
 equivalent mass criterion (interpolated mass against half a particle's, 0.4 in 2D by their
 experience); the fraction needs no dimension-dependent constant, which is why it is used here.
+
+References: D. Shepard, A two-dimensional interpolation function for irregularly-spaced data,
+Proc. 23rd ACM National Conference, 517-524, 1968. S. Adami, X. Y. Hu, N. A. Adams, A generalized
+wall boundary condition for smoothed particle hydrodynamics, J. Comput. Phys. 231, 7057-7075, 2012
+(wall pressures extrapolated to the boundary particles, eq. (27)). DualSPHysics' MeasureTool
+(post-processing guide: kernel-normalised interpolation above a kernel-sum limit) and GaugeSystem
+(mass-based free surface); PySPH's ``pysph.tools.interpolator.Interpolator`` (Shepard-normalised).
 """
 
 from __future__ import annotations

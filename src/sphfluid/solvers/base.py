@@ -147,7 +147,8 @@ class Solver:
         returns ``(x_b, V_b, p_b)``: positions (nb, dim) m, volumes (nb,) m^dim and pressures
         (nb,) Pa of the state's last step; probes then add these particles to the pressure's
         Shepard sum (validity still comes from the fluid alone). None (the default): probes
-        read the pressure of the fluid next to the wall."""
+        read the pressure of the fluid next to the wall. Return the same x_b and V_b array
+        objects while the boundary does not move: probes bin x_b once per array object."""
         return None
 
     def step(self, state, neighbors, params, dt: float, forcing: Forcing) -> StepStats:  # pragma: no cover
