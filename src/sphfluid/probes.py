@@ -47,7 +47,7 @@ experience); the fraction needs no dimension-dependent constant, which is why it
 References: D. Shepard, A two-dimensional interpolation function for irregularly-spaced data,
 Proc. 23rd ACM National Conference, 517-524, 1968. S. Adami, X. Y. Hu, N. A. Adams, A generalized
 wall boundary condition for smoothed particle hydrodynamics, J. Comput. Phys. 231, 7057-7075, 2012
-(wall pressures extrapolated to the boundary particles, eq. (27)). DualSPHysics' MeasureTool
+(wall pressures extrapolated from the fluid to the boundary particles). DualSPHysics' MeasureTool
 (post-processing guide: kernel-normalised interpolation above a kernel-sum limit) and GaugeSystem
 (mass-based free surface); PySPH's ``pysph.tools.interpolator.Interpolator`` (Shepard-normalised).
 """
