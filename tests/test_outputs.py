@@ -499,6 +499,11 @@ def test_probe_and_gauge_series_in_the_run_folder(tmp_path):
     for r, s in zip(rows, sampled):
         if s:
             assert 900.0 < float(r[6]) < 1100.0
+    from sphfluid.io.sensors import read_series  # noqa: PLC0415
+
+    h2, arr = read_series(tmp_path / "run" / "probes.csv")  # the helper: empty cells and nan both NaN
+    assert h2 == header and arr.shape == (31, 7)
+    assert np.isnan(arr[:, 5]).all() and np.isnan(arr[:, 6]).sum() == len(rows) - sum(sampled)
     gheader, grows = _csv(tmp_path / "run" / "gauges.csv")
     assert gheader == ["time_s", "step", "h1_level_m"]
     assert [int(r[1]) for r in grows] == list(range(0, 31, 2))
