@@ -95,6 +95,24 @@ def test_grid_search_matches_an_all_pairs_sum():
     np.testing.assert_allclose(speed[ok], np.linalg.norm(ref[ok], axis=1), rtol=1e-10)
 
 
+def test_periodic_axis_sees_the_images():
+    """A box full of fluid, periodic in x: a point on the periodic face has a full support (c = 1,
+    a lattice site's symmetry), and a field periodic in x reads the same on both faces."""
+    from sphfluid.physics.periodic_neighbors import make_periodic
+
+    sim = _box_sim(2, "dfsph", fill=0.2)
+    wall = [[0.0, 0.1]]
+    assert abs(probes.fluid_fraction(sim, wall)[0] - 0.5) < 0.1  # a wall: half a support
+    make_periodic(sim, (0,))
+    sim.state.p[:] = np.sin(2 * np.pi * sim.state.x[:, 0] / 0.2)
+    c = probes.fluid_fraction(sim, [[0.0, 0.1], [0.2, 0.1], [0.1, 0.1]])  # lattice cell corners, all three
+    np.testing.assert_allclose(c[:2], c[2], rtol=1e-9)
+    assert abs(c[2] - 1.0) < 0.01
+    p = sim.probe([[0.0, 0.1], [0.2, 0.1], [0.05, 0.1]], "pressure")
+    assert abs(p[0]) < 1e-9 and abs(p[1]) < 1e-9  # sin is odd about the face: the images cancel it
+    assert p[2] == pytest.approx(1.0, abs=0.05)  # the peak, smoothed by the kernel (h = 0.1 period)
+
+
 def test_nan_outside_the_fluid_and_shapes():
     sim = _box_sim(2, "dfsph", fill=0.1)
     h = sim.params.support_radius

@@ -9,7 +9,8 @@ Interpolation (Shepard 1968; the kernel-normalised SPH interpolant, as PySPH's
 
     A(x) = sum_j V_j A_j W(x - x_j) / c(x),     c(x) = sum_j V_j W(x - x_j),   V_j = m_j / rho_j
 
-over the fluid particles. Dividing by c(x) makes the interpolant exact for a constant field
+over the fluid particles (on periodic axes, ParticleSolver.set_periodic, with their images one
+period away). Dividing by c(x) makes the interpolant exact for a constant field
 wherever the kernel sees any fluid, and removes the first-order error of a linear field to
 the extent that the particles are placed symmetrically about x (for a linear field
 A = a.x + b the error is a . (sum_j V_j (x_j - x) W) / c(x), the kernel-weighted offset of the
@@ -155,21 +156,22 @@ def _kernel_sums(points, x, vol, vals, cell_start, cell_particles, lo, inv_cell,
 class _Sorted:
     """Particles binned on a NeighborGrid (cell = h) for point queries."""
 
-    def __init__(self, lower, upper, h: float, x: np.ndarray, vol: np.ndarray):
+    def __init__(self, lower, upper, h: float, x: np.ndarray):
         self.grid = NeighborGrid(lower, upper, h)
         self.key = (tuple(np.asarray(lower, float)), tuple(np.asarray(upper, float)), float(h))
-        self.bin(x, vol)
+        self.bin(x)
 
-    def bin(self, x: np.ndarray, vol: np.ndarray) -> None:
+    def bin(self, x: np.ndarray) -> None:
         """Sort new positions into the same grid (its arrays are reused from one step to the next)."""
         self.x = np.ascontiguousarray(x, dtype=np.float64)
-        self.vol = np.ascontiguousarray(vol, dtype=np.float64)
         self.grid.sort(self.x)
 
-    def sums(self, kern: ProbeKernel, points: np.ndarray, vals: np.ndarray, csum, num) -> None:
+    def sums(self, kern: ProbeKernel, points: np.ndarray, vol: np.ndarray, vals: np.ndarray, csum, num) -> None:
+        """Add the kernel sums of ``vol`` (V_j) and ``vol * vals`` at ``points`` (per binned particle)."""
         g = self.grid
-        _kernel_sums(points, self.x, self.vol, vals, g.cell_start, g.cell_particles, g.lower, 1.0 / g.cell,
-                     g.dims_inner, g.strides, kern.h, kern.kind, kern.k, csum, num)
+        _kernel_sums(points, self.x, np.ascontiguousarray(vol, dtype=np.float64),
+                     np.ascontiguousarray(vals, dtype=np.float64), g.cell_start, g.cell_particles, g.lower,
+                     1.0 / g.cell, g.dims_inner, g.strides, kern.h, kern.kind, kern.k, csum, num)
 
 
 class _Cache:
@@ -179,8 +181,33 @@ class _Cache:
         self.key = None
         self.kern: ProbeKernel | None = None
         self.fluid: _Sorted | None = None
+        self.images: np.ndarray | None = None  # periodic axes: the particle each binned entry copies
         self.bkey = None
         self.bnd: _Sorted | None = None
+
+    def take(self, arr: np.ndarray) -> np.ndarray:
+        """A per-particle array in the binned order's indexing (periodic images included)."""
+        return arr if self.images is None else arr[self.images]
+
+
+def _with_periodic_images(sim, x: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray | None]:
+    """Periodic axes (``ParticleSolver.set_periodic``, physics/periodic_neighbors.py): the positions plus
+    a copy, shifted by one period, of every particle within h of a periodic face (corners included, one
+    axis after the other), and the index of the particle each copies; (x, None) without periodic axes."""
+    axes = getattr(sim.solver, "periodic_axes", ())
+    if not axes:
+        return x, None
+    lo, hi = np.asarray(sim.geometry.lower, float), np.asarray(sim.geometry.upper, float)
+    pos, idx = x, np.arange(x.shape[0])
+    for d in axes:
+        period = hi[d] - lo[d]
+        low, high = pos[:, d] < lo[d] + h, pos[:, d] > hi[d] - h
+        up, down = pos[low].copy(), pos[high].copy()
+        up[:, d] += period
+        down[:, d] -= period
+        pos = np.concatenate([pos, up, down])
+        idx = np.concatenate([idx, idx[low], idx[high]])
+    return np.ascontiguousarray(pos), idx
 
 
 _caches: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
@@ -192,14 +219,16 @@ def _cache(sim) -> _Cache:
         c = _caches[sim] = _Cache()
     kern = probe_kernel(sim)
     s = sim.state
-    key = (id(s), id(s.x), s.x.ctypes.data, s.n, s.step, s.time, kern)
+    axes = tuple(getattr(sim.solver, "periodic_axes", ()))
+    key = (id(s), id(s.x), s.x.ctypes.data, s.n, s.step, s.time, kern, axes)
     if c.key != key:
         c.kern = kern
         gkey = (tuple(np.asarray(sim.geometry.lower, float)), tuple(np.asarray(sim.geometry.upper, float)), kern.h)
+        x, c.images = _with_periodic_images(sim, s.x, kern.h)
         if c.fluid is not None and c.fluid.key == gkey:
-            c.fluid.bin(s.x, s.mass / s.rho)
+            c.fluid.bin(x)
         else:
-            c.fluid = _Sorted(sim.geometry.lower, sim.geometry.upper, kern.h, s.x, s.mass / s.rho)
+            c.fluid = _Sorted(sim.geometry.lower, sim.geometry.upper, kern.h, x)
         c.key = key
     return c
 
@@ -208,15 +237,15 @@ def _boundary(sim, c: _Cache):
     """The solver's (x_b, V_b, p_b), binned (positions are static: rebinned when the arrays change)."""
     bp = sim.solver.boundary_pressure()
     if bp is None:
-        return None, None
+        return None, None, None
     xb, vb, pb = bp
     key = (id(xb), xb.shape, id(vb), c.kern.h)
     if c.bkey != key:
         lo = np.minimum(sim.geometry.lower, xb.min(axis=0)) if xb.shape[0] else sim.geometry.lower
         hi = np.maximum(sim.geometry.upper, xb.max(axis=0)) if xb.shape[0] else sim.geometry.upper
-        c.bnd = _Sorted(lo, hi, c.kern.h, xb, vb)
+        c.bnd = _Sorted(lo, hi, c.kern.h, xb)
         c.bkey = key
-    return c.bnd, np.ascontiguousarray(pb, dtype=np.float64).reshape(-1, 1)
+    return c.bnd, vb, np.ascontiguousarray(pb, dtype=np.float64).reshape(-1, 1)
 
 
 def _points(sim, points) -> np.ndarray:
@@ -239,7 +268,9 @@ def fluid_fraction(sim, points) -> np.ndarray:
     pts = _points(sim, points)
     c = _cache(sim)
     csum = np.zeros(pts.shape[0])
-    c.fluid.sums(c.kern, pts, np.zeros((sim.state.n, 0)), csum, np.zeros((pts.shape[0], 0)))
+    s = sim.state
+    c.fluid.sums(c.kern, pts, c.take(s.mass / s.rho), np.zeros((c.fluid.x.shape[0], 0)), csum,
+                 np.zeros((pts.shape[0], 0)))
     return csum
 
 
@@ -257,16 +288,15 @@ def probe(sim, points, quantity: str) -> np.ndarray:
         vals = s.rho.reshape(-1, 1)
     else:
         vals = s.v
-    vals = np.ascontiguousarray(vals, dtype=np.float64)
     csum = np.zeros(n)
     num = np.zeros((n, vals.shape[1]))
-    c.fluid.sums(c.kern, pts, vals, csum, num)
+    c.fluid.sums(c.kern, pts, c.take(s.mass / s.rho), c.take(vals), csum, num)
     valid = csum >= VALID_FRACTION
     denom = csum.copy()
     if quantity == "pressure":
-        bnd, pb = _boundary(sim, c)
+        bnd, vb, pb = _boundary(sim, c)
         if bnd is not None:
-            bnd.sums(c.kern, pts, pb, denom, num)
+            bnd.sums(c.kern, pts, vb, pb, denom, num)
     with np.errstate(invalid="ignore", divide="ignore"):
         out = num / denom[:, None]
     out[~valid] = np.nan
