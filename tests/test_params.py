@@ -23,18 +23,44 @@ def test_names_are_unique_and_documented():
         assert p.low <= p.high, p.name
 
 
-@pytest.mark.parametrize("decl", ALL, ids=[p.name for p in ALL])
+#: Documented defaults, written out with their physical source (not read back from the
+#: declarations): water at about 20 C, and standard gravity rounded to 9.81 m/s^2.
+WATER = {
+    "rest_density": 1000.0,  # kg/m^3, water (998.2 at 20 C, rounded as in [MCG03] and SPlisHSPlasH)
+    "viscosity": 1.0e-3,  # Pa s, water's dynamic viscosity at 20 C (1.002e-3)
+    "surface_tension": 0.0728,  # N/m, water against air at 20 C (72.8 mN/m)
+}
+#: the pressure solvers' CFL step bound and muller2003's own overrides (docs/solvers.md,
+#: solvers/muller2003.py: a fixed 0.2 ms step and 10 Pa s keep the thesis' model stable)
+OWN = {"muller2003": {"time_step": 2e-4, "viscosity": 10.0},
+       "wcsph": {"time_step": 2e-3}, "pcisph": {"time_step": 2e-3}, "dfsph": {"time_step": 2e-3}}
+
+
+@pytest.mark.parametrize("dim", (2, 3))
+@pytest.mark.parametrize("solver", sorted(OWN))
+def test_documented_defaults(dim, solver):
+    params = Params(dim, solver=solver)
+    expected = {**WATER, **OWN[solver], "gravity": (0.0, -9.81, 0.0)[:dim]}
+    for name, value in expected.items():
+        assert getattr(params, name) == value, name
+
+
 @pytest.mark.parametrize("dim", (2, 3))
 @pytest.mark.parametrize("solver", sphfluid.solvers.names())
-def test_defaults_match_their_declarations(decl, dim, solver):
+def test_every_default_is_in_its_declared_range_and_type(dim, solver):
+    """Whatever a solver overrides, the value it starts with must pass its own declaration."""
     params = Params(dim, solver=solver)
-    value = getattr(params, decl.name)
-    assert value == decl.default_for(dim, solver)
-    assert decl.validate(value, dim) == value  # every default is in its own range and type
-    if decl.kind == "vector":
-        assert len(value) == dim
-    elif decl.kind == "int":
-        assert isinstance(value, int) and not isinstance(value, bool)
+    for decl in ALL:
+        value = getattr(params, decl.name)
+        assert decl.validate(value, dim) == value, decl.name
+        if decl.kind == "vector":
+            assert len(value) == dim and all(decl.low <= c <= decl.high for c in value), decl.name
+        elif decl.kind == "int":
+            assert isinstance(value, int) and not isinstance(value, bool) and decl.low <= value <= decl.high
+        elif decl.kind == "float":
+            assert isinstance(value, float) and decl.low <= value <= decl.high, decl.name
+        else:
+            assert isinstance(value, bool), decl.name
 
 
 def test_gravity_defaults_point_down_along_y():
