@@ -261,10 +261,13 @@ def test_numba_scalars_agree_with_wrappers_and_formulas(dim, h):
             # the viscosity profile is a sum of O(1/q) terms that cancel towards r = h:
             # round-off is relative to the terms, not to the result
             terms = c.visc * (h / r + 2.0) * (1.0 if dim == 3 else h**3 * (1 + abs(math.log(h / r))))
-            assert K.visc(r, h, c.visc, dim) == pytest.approx(k.W_visc(r), rel=0, abs=1e-13 * terms)
             if dim == 3:  # [MCG03] eq. (21) as printed
                 paper = 15 / (2 * math.pi * h**3) * (-r**3 / (2 * h**3) + r**2 / h**2 + h / (2 * r) - 1)
-                assert k.W_visc(r) == pytest.approx(paper, rel=0, abs=1e-13 * terms)
+            else:  # docs/kernels.md: the solution of (1/r)(r W')' = K (h - r), K = 40 / (pi h^5)
+                paper = 40 / (math.pi * h**5) * (h * r**2 / 4 - r**3 / 9 + h**3 / 6 * math.log(h / r)
+                                                 - 5 * h**3 / 36)
+            assert K.visc(r, h, c.visc, dim) == pytest.approx(paper, rel=0, abs=1e-13 * terms)
+            assert k.W_visc(r) == pytest.approx(paper, rel=0, abs=1e-13 * terms)
 
 
 def test_wrappers_keep_the_input_shape():
