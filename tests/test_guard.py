@@ -104,19 +104,25 @@ def test_excessive_viscosity_is_named():
     assert 0 < mu_ok <= 0.125 * 0.04**2 * 1000 / 2e-4 * (1 + 1e-9)
 
 
-@pytest.mark.parametrize("factor", (10.0, 0.1))
-def test_rest_density_changed_after_building(factor):
+def test_rest_density_raised_after_building_is_named():
     sim = sphfluid.Simulation.from_scene("dam-break", dim=2, solver="muller2003", particle_spacing=0.02)
-    sim.params.rest_density = 1000.0 * factor  # the masses were made for 1000 kg/m^3
-    try:
-        sim.run(steps=MAX_STEPS)
-    except sphfluid.UnstableSimulation as exc:
-        # guard.py lists it as a cause; nothing else is out of range here (k, mu, g are defaults)
-        assert "rest_density" in str(exc)
-        return
-    # it did not blow up: then the guard must not have tripped wrongly, and the state is sane
+    sim.params.rest_density = 10000.0  # the masses were made for 1000 kg/m^3: the fluid is stretched 10x
+    exc, _ = run_until_unstable(sim)
+    # guard.py lists it as a cause; nothing else is out of range here (k, mu, g are defaults)
+    assert "rest_density was changed from 1000 to 10000" in str(exc)
+
+
+def test_rest_density_lowered_after_building_does_not_trip_the_guard():
+    """Masses for 1000 kg/m^3 under rho0 = 100: the fluid is compressed 10x and expands until
+    the box confines it, at speeds bounded by the sound speed sqrt(k) = 22 m/s, about a tenth
+    of the guard's 1 h per step (h / dt = 0.04 / 2e-4 = 200 m/s): no instability to report."""
+    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, solver="muller2003", particle_spacing=0.02)
+    sim.params.rest_density = 100.0
+    sim.run(steps=MAX_STEPS)
+    assert sim.state.step == MAX_STEPS
     assert np.isfinite(sim.state.x).all() and np.isfinite(sim.state.v).all()
     assert not sim.geometry.outside_domain(sim.state.x, tol=1e-12).any()
+    assert np.abs(sim.state.v).max() < 0.5 * 0.04 / 2e-4  # well inside the guard's limit
 
 
 def test_guard_accepts_a_benign_run():
