@@ -133,14 +133,11 @@ def test_non_finite_integer_parameter_is_a_scene_error(value):
     assert info.value.key == "parameters.reorder_interval"
 
 
-def test_float_dimension_is_refused_or_made_an_integer():
-    try:
-        scene = loads(replace(BASE_2D, "dimension = 2", "dimension = 2.0"), source="x.toml")
-    except SceneError as exc:
-        assert exc.key == "dimension"
-        return
-    assert isinstance(scene.dim, int)
-    sphfluid.Simulation(scene).step()
+def test_float_dimension_is_refused():
+    """scene.py takes an integer dimension only (2.0 is a TOML float): a SceneError naming the key."""
+    with pytest.raises(SceneError) as info:
+        loads(replace(BASE_2D, "dimension = 2", "dimension = 2.0"), source="x.toml")
+    assert info.value.key == "dimension" and "2.0" in info.value.reason
 
 
 def test_dim_argument_must_match_a_file(tmp_path):
