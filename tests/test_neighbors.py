@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import sphfluid
@@ -133,8 +133,7 @@ def test_pairs_straddling_a_border_at_just_under_h(h, lower, cells, k, nudge, ul
     for _ in range(ulps):
         xj = np.nextafter(xj, -np.inf)
     upper = lower + cells * h
-    if xi < lower or xj > upper:
-        return
+    assume(lower <= xi and xj <= upper)
     x = np.array([[xi, lower + 0.5 * h], [xj, lower + 0.5 * h]])
     _, got = grid_sets([lower, lower], [upper, upper], h, x)
     assert got == brute_force_neighbors(x, h)
@@ -150,8 +149,7 @@ def test_3d_pairs_just_under_h_across_edges_and_corners(h, frac, direction, ulps
     a pair just under h apart in any direction, from any offset in a cell (on its faces, edges
     and corners included), possibly a hair outside the domain, must still be found."""
     u = np.array(direction)
-    if np.linalg.norm(u) < 1e-3:
-        return
+    assume(np.linalg.norm(u) >= 1e-3)
     u /= np.linalg.norm(u)
     lower = np.zeros(3)
     upper = lower + 5 * h
@@ -196,8 +194,7 @@ def test_table_exactly_as_wide_as_the_largest_count(cloud, extra):
     lower, upper, h, x = cloud
     want = brute_force_neighbors(x, h)
     most = max((len(s) for s in want), default=0)
-    if most + extra < 1:
-        return
+    assume(most + extra >= 1)
     _, got = grid_sets(lower, upper, h, x, width=most + extra)
     assert_same_neighbours(got, want, x, h)
 
