@@ -33,7 +33,6 @@ from sphfluid.cli import main
 from sphfluid.io import checkpoint as C
 from sphfluid.io import formats as F
 from sphfluid.io import run as R
-from sphfluid.solvers.base import Solver
 
 # --- in-process: capture / restore ------------------------------------------------------
 
@@ -50,18 +49,9 @@ def checkpoint_roundtrip(sim, tmp_path: Path) -> sphfluid.Simulation:
     return C.restore(C.read(path))
 
 
-#: solvers known to carry state across steps outside ``state`` (so they need
-#: ``Solver.carried_state``); until they implement it their restart test must fail
-CARRIES_STATE = {"dfsph": "DFSPH keeps the boundary particles' warm-start stiffness (_kappa_b, _kappa_bv) "
-                          "outside the state and does not return it from carried_state() yet"}
-
-
 @pytest.mark.parametrize("solver", solvers.names())
 @pytest.mark.parametrize("at_step", [0, 25, 37])  # 25: the step right after a reorder (interval 25)
-def test_restore_continues_bitwise(solver, at_step, tmp_path, request):
-    cls = solvers.get(solver)
-    if solver in CARRIES_STATE and at_step > 0 and cls.carried_state is Solver.carried_state:
-        request.applymarker(pytest.mark.xfail(strict=True, reason=CARRIES_STATE[solver]))
+def test_restore_continues_bitwise(solver, at_step, tmp_path):
     straight = make_sim(solver)
     stopped = make_sim(solver)
     assert straight.params.reorder_interval == 25
