@@ -257,8 +257,6 @@ def _check_every_step(sim, until):
 @pytest.mark.slow
 @pytest.mark.parametrize("dim,dx,until", ((2, 0.02, 0.6), (3, 0.05, 0.35)))
 def test_obstacles_scene_keeps_particles_out_of_solids(dim, dx, until):
-    if "obstacles" not in sphfluid.scenes.names():
-        pytest.skip("no built-in 'obstacles' scene")
     sim = sphfluid.Simulation.from_scene("obstacles", dim=dim, solver="muller2003", particle_spacing=dx)
     assert sim.geometry.n_polytopes + sim.geometry.spheres.shape[0] > 0
     assert _check_every_step(sim, until) == []  # (step, n outside, n inside an obstacle)
