@@ -1,9 +1,8 @@
 """Output formats: every file read back with an independent reader.
 
-VTK through the ``vtk`` package when installed (ParaView's own readers), else meshio,
-and the .pvd parsed as XML; PLY through plyfile; HDF5 through h5py; MP4/GIF through
-imageio. Each writer gets the same frames, whose fields (in particle-id order, plus a
-solver-owned scalar and vector set from the id) are recorded at write time and
+VTK (.vtu and the .pvd) parsed with xml.etree and decoded here (meshio wrote them); PLY
+through plyfile; HDF5 through h5py; MP4/GIF through imageio. Each writer gets the same
+frames, whose fields (in particle-id order, plus a solver-owned scalar and vector set from the id) are recorded at write time and
 compared with what comes back. Coarse particles (2D dx 0.05, 3D dx 0.06) keep it fast.
 """
 
@@ -112,70 +111,152 @@ def test_missing_package_is_a_clear_error(monkeypatch, tmp_path):
 
 # --- VTK -------------------------------------------------------------------------------------
 
-def _read_vtu(path: Path):
-    """(points (n, 3), cell types (n,), {name: array}) through vtk if present, else meshio."""
-    try:
-        import vtk
-        from vtk.util.numpy_support import vtk_to_numpy
-    except ImportError:
-        vtk = None
-    if vtk is not None:
-        reader = vtk.vtkXMLUnstructuredGridReader()
-        reader.SetFileName(str(path))
-        reader.Update()
-        grid = reader.GetOutput()
-        pts = vtk_to_numpy(grid.GetPoints().GetData())
-        types = np.array([grid.GetCellType(i) for i in range(grid.GetNumberOfCells())])
-        pd = grid.GetPointData()
-        data = {pd.GetArrayName(i): vtk_to_numpy(pd.GetArray(i)) for i in range(pd.GetNumberOfArrays())}
-        return pts, types, data
-    import meshio
+_VTK_TYPES = {"Int8": "<i1", "UInt8": "<u1", "Int16": "<i2", "UInt16": "<u2", "Int32": "<i4", "UInt32": "<u4",
+              "Int64": "<i8", "UInt64": "<u8", "Float32": "<f4", "Float64": "<f8"}
 
-    m = meshio.read(path)
-    assert [c.type for c in m.cells] == ["vertex"]
-    return m.points, np.ones(len(m.cells[0].data), int), dict(m.point_data)
+
+def _decode_data_array(el, compressed: bool, header: str) -> np.ndarray:
+    """One <DataArray> of a VTK XML file, decoded with the standard library and NumPy only.
+
+    VTK's file-format documentation: format="ascii" is whitespace-separated numbers;
+    format="binary" is base64 of a header (integers of header_type) followed by the data.
+    Uncompressed, the header is the data's byte count, encoded together with the data;
+    with vtkZLibDataCompressor (meshio's default) it is [number of blocks, block size,
+    last block's size, each block's compressed size], base64-encoded on its own, followed
+    by the base64 of the zlib-compressed blocks.
+    """
+    import base64
+    import zlib
+
+    dtype = np.dtype(_VTK_TYPES[el.get("type")])
+    ncomp = int(el.get("NumberOfComponents", "1"))
+    text = "".join((el.text or "").split())
+    fmt = el.get("format")
+    if fmt == "ascii":
+        flat = np.array((el.text or "").split(), dtype=dtype)
+    elif fmt == "binary":
+        hdt = np.dtype("<u8" if header == "UInt64" else "<u4")
+        if compressed:
+            first = base64.b64decode(text[:(hdt.itemsize * 4 + 2) // 3 * 4])  # holds the block count
+            nblocks = int(np.frombuffer(first[:hdt.itemsize], hdt)[0])
+            hlen = -(-(3 + nblocks) * hdt.itemsize // 3) * 4  # base64 characters of the header
+            head = np.frombuffer(base64.b64decode(text[:hlen]), hdt)[:3 + nblocks]
+            raw = base64.b64decode(text[hlen:])
+            parts, at = [], 0
+            for size in head[3:]:
+                parts.append(zlib.decompress(raw[at:at + int(size)]))
+                at += int(size)
+            data = b"".join(parts)
+            assert len(data) == (nblocks - 1) * int(head[1]) + int(head[2] or head[1]) if nblocks else len(data) == 0
+        else:
+            raw = base64.b64decode(text)
+            nbytes = int(np.frombuffer(raw[:hdt.itemsize], hdt)[0])
+            data = raw[hdt.itemsize:hdt.itemsize + nbytes]
+        flat = np.frombuffer(data, dtype)
+    else:
+        raise AssertionError(f"DataArray format {fmt!r} is not one this reader knows")
+    return flat.reshape(-1, ncomp) if ncomp > 1 else flat
+
+
+def _read_vtu(path: Path):
+    """(points (n, 3), connectivity, offsets, cell types, {name: array}) of a .vtu, parsed with
+    xml.etree and decoded here: independent of meshio, which wrote it."""
+    root = ET.parse(path).getroot()
+    assert root.get("type") == "UnstructuredGrid" and root.get("byte_order") == "LittleEndian"
+    compressed = root.get("compressor") is not None
+    if compressed:
+        assert root.get("compressor") == "vtkZLibDataCompressor"
+    header = root.get("header_type", "UInt32")
+    pieces = root.findall("./UnstructuredGrid/Piece")
+    assert len(pieces) == 1
+    piece = pieces[0]
+
+    def arrays(section):
+        return {el.get("Name"): _decode_data_array(el, compressed, header) for el in piece.find(section)}
+
+    pts = arrays("Points")
+    assert len(pts) == 1
+    pts = next(iter(pts.values()))
+    cells = arrays("Cells")
+    data = arrays("PointData")
+    assert pts.shape[0] == int(piece.get("NumberOfPoints"))
+    assert cells["types"].shape[0] == int(piece.get("NumberOfCells"))
+    return pts, cells["connectivity"], cells["offsets"], cells["types"], data
+
+
+def _read_pvd(path: Path) -> list[tuple[float, str]]:
+    """(time, file) of each DataSet of a ParaView collection, parsed with xml.etree."""
+    root = ET.parse(path).getroot()
+    assert root.get("type") == "Collection"
+    return [(float(d.get("timestep")), d.get("file")) for d in root.iter("DataSet")]
 
 
 def test_vtk_series(written):
     _needs("vtk")
     vdir = written["dir"] / "vtk"
-    root = ET.parse(vdir / "particles.pvd").getroot()
-    assert root.get("type") == "Collection"
-    sets = list(root.iter("DataSet"))
+    sets = _read_pvd(vdir / "particles.pvd")
     assert len(sets) == N_FRAMES
-    times = [float(d.get("timestep")) for d in sets]
-    assert times == pytest.approx([f["time"] for f in written["frames"]])
+    times = [t for t, _ in sets]
+    assert times == [f["time"] for f in written["frames"]]  # repr() of a float reads back exactly
     assert times == sorted(times) and times[-1] > 0
+    assert [name for _, name in sets] == [f"frame_{f['index']:05d}.vtu" for f in written["frames"]]
     dim = written["dim"]
-    for d, rec in zip(sets, written["frames"]):
-        pts, types, data = _read_vtu(vdir / d.get("file"))
+    for (_, name), rec in zip(sets, written["frames"]):
+        pts, conn, offsets, types, data = _read_vtu(vdir / name)
         n = rec["x"].shape[0]
-        assert pts.shape == (n, 3)
-        assert np.all(types == 1)  # VTK_VERTEX
-        np.testing.assert_allclose(pts[:, :dim], rec["x"])
+        assert pts.shape == (n, 3) and pts.dtype == np.float64
+        np.testing.assert_array_equal(types, 1)  # VTK_VERTEX
+        np.testing.assert_array_equal(conn, np.arange(n))  # one vertex cell per particle, in order
+        np.testing.assert_array_equal(offsets, np.arange(1, n + 1))
+        # float64 written as binary: the bits come back
+        np.testing.assert_array_equal(pts[:, :dim], rec["x"])
         if dim == 2:
             assert np.all(pts[:, 2] == 0)
-        for name in ("v", "a", "rho", "p", "mass", "id", "alpha", "normal", "speed"):
-            assert name in data, f"{name} missing from point data"
+        for field in ("v", "a", "rho", "p", "mass", "id", "alpha", "normal", "speed"):
+            assert field in data, f"{field} missing from point data"
         assert data["v"].shape == (n, 3)
-        np.testing.assert_allclose(data["v"][:, :dim], rec["v"])
-        np.testing.assert_allclose(data["rho"], rec["rho"])
-        np.testing.assert_allclose(data["p"], rec["p"])
+        np.testing.assert_array_equal(data["v"][:, :dim], rec["v"])
+        np.testing.assert_array_equal(data["a"][:, :dim], rec["a"])
+        if dim == 2:
+            assert np.all(data["v"][:, 2] == 0) and np.all(data["normal"][:, 2] == 0)
+        for field in ("rho", "p", "mass"):
+            np.testing.assert_array_equal(data[field], rec[field])
         np.testing.assert_array_equal(data["id"], np.arange(n))  # particle-id order
-        np.testing.assert_allclose(data["alpha"], 0.5 * np.arange(n))
-        np.testing.assert_allclose(data["normal"][:, :dim], rec["normal"])
-        np.testing.assert_allclose(data["speed"], np.linalg.norm(rec["v"], axis=1))
+        np.testing.assert_array_equal(data["alpha"], 0.5 * np.arange(n))
+        np.testing.assert_array_equal(data["normal"][:, :dim], rec["normal"])
+        np.testing.assert_allclose(data["speed"], np.linalg.norm(rec["v"], axis=1), rtol=1e-15)
+
+
+def test_vtu_reader_decodes_each_data_array_format(tmp_path):
+    """The reader above against hand-made files in the three encodings (not written by meshio)."""
+    import base64
+    import zlib
+
+    vals = np.array([1.5, -2.25, 3e-300, 7.0])
+    raw = vals.astype("<f8").tobytes()
+    hdr = np.array([len(raw)], "<u4").tobytes()
+    comp = zlib.compress(raw)
+    zhead = np.array([1, len(raw), len(raw), len(comp)], "<u4").tobytes()
+    bodies = {
+        "ascii": ("", "format=\"ascii\"", " ".join(repr(float(v)) for v in vals)),
+        "binary": ("", "format=\"binary\"", base64.b64encode(hdr + raw).decode()),
+        "zlib": (" compressor=\"vtkZLibDataCompressor\"", "format=\"binary\"",
+                 base64.b64encode(zhead).decode() + base64.b64encode(comp).decode()),
+    }
+    for kind, (compressor, fmt, body) in bodies.items():
+        root = ET.fromstring(f'<VTKFile type="UnstructuredGrid" byte_order="LittleEndian"{compressor}>'
+                             f'<DataArray type="Float64" Name="rho" {fmt}>{body}</DataArray></VTKFile>')
+        got = _decode_data_array(root.find("DataArray"), bool(compressor), "UInt32")
+        np.testing.assert_array_equal(got, vals, err_msg=kind)
 
 
 def test_vtk_resume_keeps_earlier_frames_and_drops_rewritten_ones(tmp_path):
     _needs("vtk")
-    from sphfluid.io.vtk import read_pvd
-
     sim = make_sim(2)
     write_frames(sim, ["vtk"], tmp_path, n_frames=4, close=False)  # killed: no close
     # resumed from frame 2: frames 0, 1 stay, 2 and on are rewritten, 3 is gone
     write_frames(sim, ["vtk"], tmp_path, n_frames=1, first=2)
-    entries = read_pvd(tmp_path / "vtk" / "particles.pvd")
+    entries = _read_pvd(tmp_path / "vtk" / "particles.pvd")
     assert [e[1] for e in entries] == ["frame_00000.vtu", "frame_00001.vtu", "frame_00002.vtu"]
     assert entries[2][0] == pytest.approx(sim.state.time - STEPS_BETWEEN * sim.params.time_step)
 
@@ -417,6 +498,4 @@ def test_full_disk_keeps_earlier_frames(fmt, target, tmp_path, monkeypatch):
         with np.load(tmp_path / "frames" / "frame_00001.npz") as z:
             assert z["x"].shape == sim.state.x.shape
     if fmt == "vtk":
-        from sphfluid.io.vtk import read_pvd
-
-        assert [e[1] for e in read_pvd(tmp_path / "vtk" / "particles.pvd")] == ["frame_00000.vtu", "frame_00001.vtu"]
+        assert [e[1] for e in _read_pvd(tmp_path / "vtk" / "particles.pvd")] == ["frame_00000.vtu", "frame_00001.vtu"]
