@@ -4,6 +4,7 @@ Momentum (internal forces in equal and opposite pairs), mass, containment by wal
 obstacles, energy that settles instead of growing, the exact symplectic Euler recurrence
 for free particles, and the reflection rule v <- v - (1 + c_R)(v.n)n. Also the forces
 pass against an independent NumPy transcription of [MCG03] eqs. (3), (10), (12), (14), (19).
+Momentum and mass are also checked for every registered solver (a free blob).
 """
 
 from __future__ import annotations
@@ -158,6 +159,43 @@ def test_one_step_conserves_momentum_away_from_walls(rng):
         sim.step()
     # same round-off budget as above, relative to sum m |v|
     assert np.abs(sim.state.momentum() - p0).max() <= 1e-10 * scale
+
+
+#: solvers whose surface tension is not a sum of equal and opposite pair forces run the
+#: momentum check below without it: [MCG03]'s colour-field force (forces.py docstring, and
+#: test_colour_field_surface_tension_does_not_conserve_momentum above)
+SURFACE_TENSION_NOT_PAIRWISE = {"muller2003"}
+
+
+@pytest.mark.parametrize("dim", (2, 3))
+@pytest.mark.parametrize("solver", sphfluid.solvers.names())
+def test_every_solver_conserves_momentum_and_mass_of_a_free_blob(solver, dim, rng):
+    """A blob without gravity, far from the walls, stirred with random velocities: every
+    solver's internal forces (pressure, viscosity, and surface tension where it is pairwise)
+    come in equal and opposite pairs, so total momentum stays put; masses never change."""
+    lo, hi, dx = (0.4, 0.6, 0.0125) if dim == 2 else (0.38, 0.62, 0.04)  # 256 / 216 particles
+    table = scene_table(dim, ((0.0,) * dim, (1.0,) * dim), [{"shape": "box", "lower": [lo] * dim,
+                                                              "upper": [hi] * dim}],
+                        particle_spacing=dx, gravity=[0.0] * dim,
+                        surface_tension=0.0 if solver in SURFACE_TENSION_NOT_PAIRWISE else 5.0)
+    table["solver"] = solver
+    sim = sphfluid.Simulation(from_dict(table, source="test"))
+    sim.state.v[:] = rng.normal(scale=0.1, size=sim.state.v.shape)
+    start = sim.state.by_id()
+    p0 = sim.state.momentum()
+    scale = float(np.sum(sim.state.mass * np.linalg.norm(sim.state.v, axis=1)))
+    sim.run(steps=40)
+    end = sim.state.by_id()
+    h = sim.params.support_radius
+    # the walls (and their boundary particles, within h of them) never came into reach
+    assert end.x.min() > 2 * h and end.x.max() < 1.0 - 2 * h
+    assert np.abs(end.v - start.v).max() > 1e-3  # the forces acted (not a vacuous check)
+    np.testing.assert_array_equal(end.mass, start.mass)  # mass: exactly, particle by particle
+    assert end.n == start.n
+    # each pair term is antisymmetric up to a few ulp (fastmath reorders): over 40 steps of
+    # ~20-30 neighbours that is ~40 * 30 * 2.2e-16 = 3e-13 of sum m |v|; measured ~1e-16.
+    # One unpaired or non-symmetric term gives >= 1e-6 (muller2003's surface tension: 3e-6-1e-3)
+    assert np.abs(end.momentum() - p0).max() <= 1e-12 * scale
 
 
 # --- runs: mass, containment, energy ------------------------------------------------------
