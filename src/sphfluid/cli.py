@@ -56,6 +56,8 @@ EXIT_OK = 0
 EXIT_BAD_INPUT = 2
 EXIT_UNSTABLE = 3
 EXIT_INTERRUPTED = 130
+#: simulated seconds of `sphfluid start`'s headless dam break (the whole collapse and first splash)
+START_TIME = 2.0
 
 
 class CliError(Exception):
@@ -233,6 +235,8 @@ def build_parser() -> argparse.ArgumentParser:
     start.add_argument("--dim", type=int, choices=(2, 3), default=2)
     start.add_argument("--out", metavar="DIR", default=None, help="run folder for the headless run")
     start.add_argument("--headless", action="store_true", help="skip the viewer even if a display exists")
+    start.add_argument("--time", type=_positive_float, metavar="T", default=START_TIME,
+                       help=f"simulated seconds of the headless run (default {START_TIME:g})")
     start.set_defaults(func=cmd_start)
     return parser
 
@@ -497,7 +501,7 @@ def cmd_start(args) -> int:
     formats = [f for f in ("vtk", "mp4") if f in _formats.names()] + ["npz"]
     folder = Path(args.out) if args.out else _run.default_run_dir("dam-break", args.dim)
     run_args = argparse.Namespace(scene="dam-break", dim=args.dim, solver=None, assignments=[], formats=formats,
-                                  out=str(folder), time=2.0, steps=None, frame_rate=None, no_progress=False,
+                                  out=str(folder), time=args.time, steps=None, frame_rate=None, no_progress=False,
                                   quiet=False, checkpoint_every=None,
                                   checkpoint_seconds=_run.DEFAULT_CHECKPOINT_SECONDS)
     code = cmd_run(run_args)
