@@ -6,7 +6,7 @@ from pathlib import Path
 import sphfluid.scenes
 from sphfluid.params import markdown_table
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = next(p for p in Path(__file__).resolve().parents if (p / "pyproject.toml").exists())  # at any depth in tests/
 sys.path.insert(0, str(ROOT / "tools"))
 import update_readme  # noqa: E402
 
