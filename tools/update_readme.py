@@ -1,6 +1,6 @@
 """Regenerate the parameter table in README.md from the declarations (params.py).
 
-    python tools/update_readme.py        # tests/test_docs.py checks it is up to date
+    python tools/update_readme.py        # tests/unit/test_docs.py checks it is up to date
 """
 
 import re

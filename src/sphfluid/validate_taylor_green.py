@@ -48,7 +48,7 @@ the issue's 5 %: at most 2.1, 2.7 and 2.4 % off for seeds 0, 1, 2, each time bel
 the start-up transient (t = 0.10, 0.18, 0.19); seed 0 stays within -2 .. +1 % after t = 0.25.
 Samples twice as dense (dx / 4) give the same to 0.06 % at four times the cost. Two parts of the
 measure are worth knowing. The kernel smoothing makes the interpolant's peak of the exact field
-W^(2 pi sqrt 2 / L) = 0.992 of it (-0.8 %; not corrected; tests/test_taylor_green.py checks the
+W^(2 pi sqrt 2 / L) = 0.992 of it (-0.8 %; not corrected; tests/reference/test_taylor_green.py checks the
 measure on the exact field). And the field maximum still carries the non-mode part of the flow
 at the kernel scale: the fitted amplitude of the Taylor-Green mode (least squares over all
 particle velocities, :func:`mode_amplitude`) decays 3.3 % too fast by t = 2 for all three seeds

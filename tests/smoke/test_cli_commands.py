@@ -202,7 +202,7 @@ def test_validate_lists_its_cases_refuses_unknown_ones_and_forwards_its_argument
     assert rc == 2 and "no-such-case" in err
     rc, _, err = run_cli(capsys, "validate", "--solver", "nope")
     assert rc == 2 and "--solver" in err
-    # the cases themselves are tests/test_validation.py's; here only what reaches validate.main
+    # the cases themselves are tests/reference/test_validation.py's; here only what reaches validate.main
     seen = []
     monkeypatch.setattr(V, "main", lambda argv: seen.append(list(argv)) or 0)
     rc, _, _ = run_cli(capsys, "validate", "hydrostatic", "--solver", "wcsph", "--out", tmp_path / "plots")

@@ -36,7 +36,7 @@ test_droplet.py, and on the square droplet of validate_droplet.py):
    with B = sum_j V_j (nhat_j - nhat_i) (x) grad W_ij over the same neighbours as L. On the
    outer ring of a disc of particle rings (R / dx = 10, 20, both kernels) the mean of
    kappa_i r_i is 1.0000 (single particles within 7.4 %), on the outer shell of a ball of
-   shells 2.002 (tests/test_droplet.py). Walls count as fluid in the colour field (the boundary sum
+   shells 2.002 (tests/reference/test_droplet.py). Walls count as fluid in the colour field (the boundary sum
    sum_b V_b grad W_ib of [AIA12] is added to n), so a wall is no interface.
 3. **The filter.** eps = 0.3 (NORMAL_THRESHOLD): on a settled drop only the outer layer
    passes. With 0.1, particle disorder inside (h |n| up to 0.17, measured) let noisy normals

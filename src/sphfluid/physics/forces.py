@@ -22,7 +22,7 @@ the old state, so fusing saves a pass over memory and a compiled function. The k
 formulas are written out in the loop rather than called, because Numba's IR inlining
 of the kernels.py functions costs seconds of compile time; they are the same formulas
 as kernels.py (poly6, spiky gradient, viscosity Laplacian, poly6 gradient/Laplacian), and
-tests/test_invariants.py (test_forces_match_an_independent_numpy_transcription) checks this
+tests/invariants/test_invariants.py (test_forces_match_an_independent_numpy_transcription) checks this
 pass against a NumPy evaluation built on kernels.py.
 """
 

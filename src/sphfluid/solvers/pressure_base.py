@@ -73,7 +73,7 @@ declare(
 # water in 2D is held below ~1 ms by the CFL limit anyway; in 3D at the library's dx = 25 mm the
 # bound sets the pace (the 3D dam break to 0.5 s: 9.1 / 5.8 / 4.7 s wall at 1 / 2 / 2.5 ms), and
 # fluid at rest is held by TARGET_ITERATIONS (below). 2.5 ms was not taken: on the coarse 3D
-# obstacle course of tests/test_solvers.py (dx = 3 cm) DFSPH's last-resort clamp then acts (10
+# obstacle course of tests/invariants/test_solvers.py (dx = 3 cm) DFSPH's last-resort clamp then acts (10
 # times in 164 steps; never up to 2 ms). muller2003 declares its own (solvers/muller2003.py).
 
 # The iterative solvers' guard: a particle compressed by more than this means the pressure solve
@@ -90,7 +90,7 @@ RAMP_GROWTH = 1.5  # later steps: at most this times the last
 # with a stiffness ~ error / dt^2 and velocities ~ error * depth / dt, so halving dt step after step
 # (0.5, as before) made a tall tank at rest erupt (H/dx = 80: 0.07 m/s -> 1.6 m/s in six halvings,
 # 3.8 m/s by t = 0.05 s); with 0.9 it stays below 0.15 m/s (H/dx = 80) and 0.23 m/s (120) in its
-# first 0.3 s and settles. tests/test_solvers.py test_tall_tank_released_from_rest_does_not_erupt
+# first 0.3 s and settles. tests/invariants/test_solvers.py test_tall_tank_released_from_rest_does_not_erupt
 RAMP_UNCONVERGED = 0.9
 # The iterative solvers' step also follows their density solve's iteration count, which grows as
 # dt^2 for fluid at rest (gravity compresses it by g dt^2 a step and the solve must undo that):
