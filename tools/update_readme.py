@@ -1,6 +1,13 @@
-"""Regenerate the parameter table in README.md from the declarations (params.py).
+"""Regenerate the parameter tables from the declarations (params.py).
 
-    python tools/update_readme.py        # tests/test_docs.py checks it is up to date
+    python tools/update_readme.py        # tests/test_docs.py checks they are up to date
+
+Rewrites, between their markers:
+
+* ``<!-- params:begin -->`` ... ``<!-- params:end -->``: every parameter, with each
+  solver's own defaults noted (README.md, docs/reference/parameters.md);
+* ``<!-- params:NAME:begin -->`` ... ``<!-- params:NAME:end -->``: the parameters solver
+  NAME reads, with its defaults (docs/solvers/NAME.md).
 """
 
 import re
@@ -8,15 +15,36 @@ from pathlib import Path
 
 from sphfluid.params import markdown_table
 
+ROOT = Path(__file__).resolve().parents[1]
 BEGIN, END = "<!-- params:begin -->", "<!-- params:end -->"
+# markers count only at the start of a line, so text that quotes them inline is left alone
+_BLOCK = re.compile(r"^<!-- params:begin -->$.*?^<!-- params:end -->$", re.S | re.M)
+_SOLVER_BLOCK = re.compile(r"^<!-- params:([A-Za-z0-9_-]+):begin -->$.*?^<!-- params:\1:end -->$", re.S | re.M)
 
 
 def render(text: str) -> str:
+    """``text`` with every parameter block regenerated."""
     block = f"{BEGIN}\n{markdown_table()}\n{END}"
-    return re.sub(re.escape(BEGIN) + ".*?" + re.escape(END), lambda _: block, text, flags=re.S)
+    text = _BLOCK.sub(lambda _: block, text)
+
+    def solver_block(m: re.Match) -> str:
+        name = m.group(1)
+        return f"<!-- params:{name}:begin -->\n{markdown_table(name)}\n<!-- params:{name}:end -->"
+
+    return _SOLVER_BLOCK.sub(solver_block, text)
+
+
+def targets() -> list[Path]:
+    """Every file that holds a parameter block."""
+    docs = sorted((ROOT / "docs").rglob("*.md"))
+    return [p for p in [ROOT / "README.md", *docs]
+            if "_build" not in p.parts and re.search(r"^<!-- params:", p.read_text(encoding="utf-8"), re.M)]
 
 
 if __name__ == "__main__":
-    path = Path(__file__).resolve().parents[1] / "README.md"
-    path.write_text(render(path.read_text()))
-    print(f"updated {path}")
+    for path in targets():
+        text = path.read_text(encoding="utf-8")
+        new = render(text)
+        if new != text:
+            path.write_text(new, encoding="utf-8")
+            print(f"updated {path.relative_to(ROOT)}")

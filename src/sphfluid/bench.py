@@ -256,11 +256,24 @@ def measure_scaling(counts, min_wall: float) -> list[dict]:
 
 # --- driver ----------------------------------------------------------------------------
 
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo`` on Linux), so a JSON file says which machine it measured."""
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
+            for line in f:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def machine() -> dict:
     import numba  # noqa: PLC0415
 
     return {"sphfluid": __version__, "python": platform.python_version(), "numpy": np.__version__,
             "numba": numba.__version__, "numba_threads": numba.get_num_threads(), "cpus": os.cpu_count(),
+            "cpu_model": cpu_model(),
             "platform": platform.platform(), "processor": platform.processor() or platform.machine(),
             "load_average": list(os.getloadavg()) if hasattr(os, "getloadavg") else None,
             "date": _dt.datetime.now().astimezone().isoformat(timespec="seconds")}
