@@ -21,8 +21,8 @@ the asked count within 5 %.
    (:class:`~sphfluid.neighbors.BruteForceNeighbors`, serial) against the uniform grid
    (:class:`~sphfluid.neighbors.NeighborGrid`, parallel), fastest of several repeats.
 
-The targets live here and in benchmarks/README.md only, never in unit tests: they are
-properties of a machine, not of the code.
+The targets live here and on the manual's benchmarks page (docs/developer/benchmarks.md)
+only, never in unit tests: they are properties of a machine, not of the code.
 """
 
 from __future__ import annotations

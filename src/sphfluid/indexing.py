@@ -12,10 +12,8 @@ negative, so the wrap-around code is not generated. The pair loops therefore
 * take the dimension as a compile-time constant, the number of axes of a tag array
   (:data:`DIM_TAGS`, as ``NeighborGrid.dim_tag``), so that ``U(dim) * j`` is a shift-add.
 
-Measured on one thread, the 64k-particle 3D dam break of ``bench_solvers`` at t = 0.4 s
-(the same process, old and new kernels alternated): DFSPH's divergence residual
-6.4 -> 3.4 ms, its pressure apply 4.4 -> 2.8 ms, and on two threads the neighbour lists
-16.9 -> 13.4 ms (docs/solvers.md, "Performance").
+Measured: DFSPH's sweeps in about 0.55-0.65 of the time, the neighbour lists in 0.8 (the
+decisions table of docs/developer/performance.md).
 
 Keep index arithmetic all-unsigned: Numba types ``uint64 op int64`` as float64.
 
@@ -28,11 +26,10 @@ The pressure solvers' kernels reshape inside (their first step compiles ~0.6 s l
 Arrays and inlined helpers: Numba binds an ``inline="always"`` helper's array arguments to new
 references, and where its reference-count pruning does not remove them, every call inside a
 particle or candidate loop pays an ``NRT_incref``/``NRT_decref`` pair per array, atomic
-operations on counters the threads share. Measured (one thread, the bench's state at t = 0.8 s):
-the boundary search as a helper with loops and early exits, 6.2 ms a call for 64 000 particles
-that all returned before their first candidate, 0.17 ms written in the loop; the candidate
-compaction as a four-line helper taking the positions and the candidate scratch, 13.6 instead of
-6.8-7.3 ms for the boundary pass. Simple helpers over scalars (the kernels) cost nothing, and some
+operations on counters the threads share. Measured (docs/developer/performance.md): the
+boundary search as a helper with loops and early exits cost over thirty times the same loop
+written out, and the candidate compaction as a four-line helper taking the positions and the
+candidate scratch doubled the boundary pass. Simple helpers over scalars (the kernels) cost nothing, and some
 with arrays were measured free (``pair_divergence``, ``gather_neighbours``, ``cell_offsets``):
 time a helper that takes arrays against the loop written out before keeping it in a hot loop.
 """

@@ -46,7 +46,7 @@ def _sort(x, lo, inv_cell, dims_inner, strides, cell_id, cell_start, cell_partic
         cell_start[c] = 0
     # the grid's constants in locals and the axes written out: with them read from their
     # arrays inside the loop (which LLVM must assume the stores to cell_id may alias) the
-    # sort took 112 us instead of 75 (2D, 10k particles, one thread, measured)
+    # sort was a third slower (measured: docs/developer/performance.md)
     lo0 = lo[0]
     lo1 = lo[1]
     lo2 = lo[2] if dim == 3 else 0.0
@@ -133,9 +133,8 @@ def _scan_row(x0, x1, x2, xsf, h2, cell_particles, nbrf, row, cnt, last, t0, t1,
     Branch-free compaction: every candidate is written to the next free slot and only a neighbour
     advances it (so a row is trusted only with a slot to spare: a full one may end in a rejected
     candidate, and the caller rebuilds wider). The r < h test is taken at random in a disordered
-    flow, and a branch on it is often mispredicted: measured, one thread, 3D dam break with 64k
-    particles at t = 0.5 s, 50 against 33 ms; 2D 10k at t = 0.6 s, 2.4 against 1.5 ms (on the first
-    steps' lattice the branch predicts well: 1.2-1.3 against 1.5 ms)."""
+    flow, and a branch on it is often mispredicted (only on the first steps' lattice does the branch
+    win; measured: docs/developer/performance.md)."""
     ud = U(dim)
     for t in range(U(t0), U(t1)):
         u = ud * t
@@ -169,12 +168,9 @@ def _build_lists(xs, xsf, h2, cell_id, cell_start, cell_particles, row_offsets, 
     belongs to another thread's range is found from both sides (the first cell layers of a
     range scan their lower rows for slots below it first), so no thread writes another's rows.
     Every list comes out in increasing slot order, whatever the thread count (parallel.py's
-    bitwise promise). Measured against the search of every particle's 9 rows (two threads, the
-    same process, minimum of 20, three alternations): the DFSPH bench's state at t = 0.8 s (64k
-    particles) 8.5-8.9 against 9.8-10.1 ms; the library's 3D dam break (12k) 1.98-2.03 against
-    2.46-2.48 ms; 2D (5000) 0.24 either way (in 2D the old lists were in slot order already).
-    The halved scan does not halve the time: the writes into the neighbours' rows and counts are
-    scattered.
+    bitwise promise). Faster in 3D than searching every particle's 9 rows, the same in 2D
+    (docs/developer/performance.md); the halved scan does not halve the time, since the writes
+    into the neighbours' rows and counts are scattered.
 
     In 3D the rows, and the end cells of a row, that lie farther than h from the particle are
     skipped (its offsets in its cell from ``lo``, ``cell`` and ``dims_inner`` as in :func:`_sort`;
@@ -290,10 +286,8 @@ class NeighborGrid:
         # an array whose number of axes is the dimension: _build_lists reads dim = dim_tag.ndim,
         # which Numba knows when it compiles, so its 2D and 3D versions are compiled apart without
         # the "if dim == 3" tests in the innermost loop (x.shape[1] is known only at run time).
-        # Measured on one thread, the same process, alternated with the x.shape[1] version: 2D
-        # dam break, 10k particles, 1.13 -> 0.99 ms (step 300) and 1.14 -> 1.05 ms (step 3000);
-        # 3D, 50k, 31.9 -> 28.5 ms; the DFSPH bench at t = 0.4 s (64k), 39.8 -> 34.9 ms. (The
-        # fused kernels of physics/density.py take it but measured faster without it.)
+        # Measured faster in 2D and 3D (docs/developer/performance.md). (The fused kernels of
+        # physics/density.py take it but measured faster without it in 3D.)
         self.dim_tag = np.zeros((1,) * self.dim)
         self._xs = np.zeros((0, self.dim))
 

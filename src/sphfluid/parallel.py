@@ -23,7 +23,8 @@ from typing import Any, Callable
 
 # below this many particles, threading costs more than it saves
 SERIAL_BELOW = 2048
-# polls (each yields the GIL with sleep(0), ~1 us) an idle worker makes before it blocks
+# polls (each yields the GIL with sleep(0)) an idle worker makes before it blocks: a step's
+# hand-off then finds it awake (docs/developer/performance.md)
 SPIN = 300
 _STOP = object()
 

@@ -333,7 +333,7 @@ def case_hydrostatic(solver="dfsph", out=Path("."), resolution=40, **kw) -> Case
     particles take under pressure (water's viscosity would leave that noise, ~0.1 m/s,
     undamped for seconds). The rearrangement is chaotic: round-off changes decide whether a
     slip of the lattice happens in the last 0.2 s. Sampled over six time steps 0.00197 to
-    0.00202 s (DFSPH, 2026-12-18): with mu = 2 Pa s the max speed was 0.005 to 0.016 sqrt(g H)
+    0.00202 s (DFSPH): with mu = 2 Pa s the max speed was 0.005 to 0.016 sqrt(g H)
     (two of four failing) and mu = 4 Pa s failed the profile once (0.052); with mu = 6 Pa s
     every sample passed: bottom 0.005-0.010, profile 0.021-0.045, max speed 0.005-0.007.
     """
@@ -459,7 +459,7 @@ def case_incompressibility(solver="dfsph", out=Path("."), spacing=0.05, **kw) ->
     predicted compression (dfsph_max_density_tolerance = 0.3 %) and uses CFL 0.07.
 
     The largest error is one particle's spike in one step, and round-off decides where it
-    falls: sampled over four CFL numbers within 1 % of each value (2026-12-18), CFL 0.1 gave
+    falls: sampled over four CFL numbers within 1 % of each value, CFL 0.1 gave
     0.0048-0.0134 (one of four above 1 %; a tighter bound on the predicted compression, 0.2
     or 0.1 %, did not remove the spikes: 0.0051-0.0105), CFL 0.07 gave 0.0031-0.0045.
     """

@@ -701,8 +701,8 @@ def boundary_sums_range(x, bx, bvol, bnormal, bdepth, origin, inv_cell, dims, st
     A pass of its own, not a helper inlined into the density pass's particle loop: Numba binds an
     inlined function's array arguments to new references, and here (a function with loops and several
     exits) its reference-count pruning left an NRT_incref/NRT_decref pair per array and particle,
-    atomic operations on counters the two threads share (measured: 6.2 ms a call on one thread for the
-    bench's 64 000 particles when every one of them returned before reading a boundary particle).
+    atomic operations on counters the two threads share, which cost more than the search itself
+    (measured: the decisions table of docs/developer/performance.md).
 
     No-slip walls as Morris, Fox & Zhu 1997 (sec. 3.3): the boundary particle takes the
     velocity -(d_b / d_i) v_i that makes the velocity vanish *on the wall*, d_b its depth
@@ -745,7 +745,8 @@ def boundary_sums_range(x, bx, bvol, bnormal, bdepth, origin, inv_cell, dims, st
                 m += r2 < h2
         else:  # no list (inside a solid, or none built): the 3^dim cells of the boundary's own grid
             # (the same compaction as above, written out again: as an inlined helper taking bxf and
-            # cand the list path took 13.6 instead of 6.8-7.3 ms on one thread, the bench at t = 0.8 s)
+            # cand it paid reference counting per call and the list path took twice as long;
+            # docs/developer/performance.md)
             cx = min(max(int((x0 - origin[0]) * inv_cell), 1), dims[0] - 2)
             cy = min(max(int((x1 - origin[1]) * inv_cell), 1), dims[1] - 2)
             cz = min(max(int((x2 - origin[2]) * inv_cell), 1), dims[2] - 2) if dim == 3 else 0
@@ -882,8 +883,8 @@ class BoundaryPairs:
     bf_pair    (P,)          pair index;  bf_fluid: the fluid particle of that pair
     bf_g       (P, dim)      fb_g in the order of bf_pair (:meth:`boundary_major`), for the passes
                              over boundary particles, which then stream the gradients instead of
-                             gathering them: the bench's boundary residual at t = 0.8 s, one
-                             thread, 1.46 -> 0.92 ms (gathered once a step, in parallel). DFSPH
+                             gathering them (gathered once a step, in parallel; measured
+                             faster, docs/developer/performance.md). DFSPH
                              keeps its own boundary-major copies instead (solvers/dfsph.py)
     active     (na,)         the boundary particles with at least one pair
     =========  ============  =====================================================

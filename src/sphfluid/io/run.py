@@ -276,7 +276,7 @@ class RunPlan:
     start_time: float = 0.0
     started_at: str = ""
     resumes: int = 0
-    wall_time_before: float = 0.0  # wall seconds of the earlier sessions of this run
+    wall_time_before: float = 0.0  # wall seconds of the earlier invocations of this run (before resumes)
     start_wall: float = 0.0  # sim.wall_time (stepping seconds) when the run started
     checkpoint_every: int | None = None
     checkpoint_seconds: float | None = DEFAULT_CHECKPOINT_SECONDS
@@ -370,7 +370,7 @@ class _StepWatch:
 
     def report(self) -> None:
         if self.dt_clamped:
-            log.info("time step clamped in %d step(s) of this session, smallest dt = %.4g s",
+            log.info("time step clamped in %d step(s) since this process started, smallest dt = %.4g s",
                      self.dt_clamped, self.min_dt)
         if self.wall_clamped_steps:
             log.info("wall clamp acted in %d step(s) on %d particle(s) in all",
@@ -590,7 +590,7 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
             from .. import parallel  # noqa: PLC0415
 
             if saved.get("threads") != parallel.threads():
-                log.info("the checkpoint was written with %s threads, this session uses %d (results do not "
+                log.info("the checkpoint was written with %s threads, this process uses %d (results do not "
                          "depend on it)", saved.get("threads"), parallel.threads())
         folder.write_summary(summary(RUNNING))
         interrupted_by_flag = False

@@ -84,9 +84,8 @@ def lists_and_density_poly6(grid, x, mass, h, c_poly6, k, rho0, rho, p, negative
 def _lists_density_range(xs, xsf, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbrf,
                          nbr_count, dim_tag, lo,
                          cell, dims_inner, mass, c_poly6, k, rho0, negative_factor, rho, p, start, stop):
-    # the dimension a compile-time constant in 2D only: measured on one thread, 2D 10k 1.058 -> 1.020
-    # ms (step 300) and 2.249 -> 2.157 ms (step 3000), but 3D 50k 36.1 -> 39.5 ms, so 3D keeps
-    # the run-time x.shape[1] (34.5 ms either way now). lo, cell, dims_inner
+    # the dimension a compile-time constant in 2D only: faster in 2D, slower in 3D, so 3D keeps
+    # the run-time x.shape[1] (docs/developer/performance.md). lo, cell, dims_inner
     # (NeighborGrid.update_with) unused: skipping the cells out of reach as neighbors._build_lists
     # does gave nothing here (measured)
     dim = 2 if dim_tag.ndim == 2 else xs.shape[1]
@@ -152,11 +151,10 @@ def _lists_density_compact_range(xs, xsf, h2, cell_id, cell_start, cell_particle
     """:func:`_lists_density_range` with the branch-free search of neighbors._build_lists.
 
     Each candidate's r^2 goes to a per-thread buffer beside its list slot; the density then
-    runs over the accepted neighbours. Which of the two is faster depends on the flow:
-    measured on one thread, 2D dam break with 10k particles, 1.3 against 0.8 ms on the
-    lattice of the first steps, 1.9 against 2.4 ms at t = 0.6 s, where the r < h test is a
-    coin flip that the branch mispredicts; the muller2003 solver times both now and then
-    and uses the faster.
+    runs over the accepted neighbours. Which of the two is faster depends on the flow: the
+    branching one on the lattice of the first steps, this one in a developed flow, where the
+    r < h test is a coin flip that the branch mispredicts (docs/developer/performance.md); the
+    muller2003 solver times both now and then and uses the faster.
     """
     # dim_tag, lo, cell, dims_inner unused: with the dimension a compile-time constant this kernel
     # ran 3-7 % slower in 2D and 22 % in 3D; skipping the cells out of reach as

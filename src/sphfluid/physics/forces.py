@@ -64,15 +64,15 @@ def muller_step(x, v, mass, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_
 
 
 # vol = m / rho, divided once per particle by the callers rather than once per pair here
-# (measured: the pass is 8 % faster, 2D dam break, 10k particles, one thread)
+# (one division a particle instead of one a pair; measured: docs/developer/performance.md)
 @nb.njit(nogil=True, fastmath=SAFE_FASTMATH, cache=True)
 def _forces_range(dim_tag, x, v, vol, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold,
                   gravity, push, a, integrate, dt, lower, upper, planes, poly_start, spheres, restitution,
                   x_out, v_out, x_bits, v_bits, xf, vf, nbrf, start, stop):
-    # the dimension a compile-time constant in 2D (an array of dim axes, indexing.DIM_TAGS): 2D 10k
-    # 1.060 -> 1.017 ms (step 300) and 1.199 -> 1.149 ms (step 3000) on one thread, the same
-    # bits; 3D keeps the run-time x.shape[1] (16.6 ms either way), as the fused search kernels
-    # of density.py do, where the constant made 3D slower
+    # the dimension a compile-time constant in 2D (an array of dim axes, indexing.DIM_TAGS), where
+    # it is faster with the same bits; 3D keeps the run-time x.shape[1] (no gain there), as the
+    # fused search kernels of density.py do, where the constant made 3D slower
+    # (docs/developer/performance.md)
     dim = 2 if dim_tag.ndim == 2 else x.shape[1]
     ud = U(dim)  # the pair loop: unsigned indices into xf, vf, nbrf, flat views of x, v, nbr (sphfluid/indexing.py)
     width = U(nbr.shape[1])

@@ -86,9 +86,8 @@ class SplineKernel:
 
 # Branch-free: both pieces of the cubic spline are evaluated and one is selected (a select
 # instruction, not a jump), and the support's edge is a max(); in a disordered flow the
-# piece a neighbour falls in is a coin flip that a branch mispredicts. Measured over the
-# 1.76 M pairs of the 3D dam break at t = 0.5 s (64k particles): W and grad W of every pair
-# 18.6 -> 11.7 ms.
+# piece a neighbour falls in is a coin flip that a branch mispredicts (measured faster:
+# docs/developer/performance.md).
 
 @nb.njit(inline="always", fastmath=True, cache=True)
 def kernel_w(r, h, kind, k):
@@ -120,7 +119,8 @@ def kernel_f(r, h, kind, k):
 # On this machine's cores (AMD Zen 3) divisions and square roots share one unit that takes
 # several cycles per operation, so the density pass rations them: kernel_f's outer piece
 # divides by q, and a caller that holds 1/r already uses kernel_f_inv instead (measured in the
-# density pass: docs/solvers.md; in other loops it did not always pay, e.g. WCSPH's force pass).
+# density pass: docs/developer/performance.md; in other loops it did not always pay, e.g. WCSPH's
+# force pass).
 TINY = 1e-300  # added to a divisor that is 0 at r = 0 (coincident particles): 1 / TINY is finite
 
 
@@ -184,8 +184,8 @@ _ADH2 = _ADH3 * (4.0 * math.pi * _radial_moment(_adhesion_profile, 2)) / (2.0 * 
 
 
 # int_0^1 profile(q) q^(dim+1) dq of the cohesion profile, per dimension: computed once here (the
-# solvers ask for the moment every step, and the 4000-point quadrature took 0.4 ms a call, ~0.8 ms
-# of a 4.6 ms step of the library's 2D dam break)
+# solvers ask for the moment every step, and the 4000-point quadrature was a sixth of a small 2D
+# step; docs/developer/performance.md)
 _COH_MOMENT = {dim: _radial_moment(_cohesion_profile, dim + 1) for dim in (2, 3)}
 
 

@@ -78,10 +78,10 @@ def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, 
                  bcount, ncount, bsw, alpha=None, pair_start=None, pidx=None, pf=None, den_min=0.0, pv=None):
     """Fill rho, gb, bvisc, badh, bcount (boundary neighbours), ncount (all neighbours), and
     with ``alpha`` the DFSPH factor and the pair cache: pair p = pair_start[i] + t of particle
-    i has neighbour pidx[p] and pf[p] = V_j grad W_ij (float32, (P, dim)). The iterations are
-    bound by memory traffic: streaming 12 bytes per pair beats gathering the neighbour's
-    position (measured: 2.8 ms against 6.9 ms a sweep for 64 000 particles on two cores),
-    and the minimum image of periodic axes is then applied here only.
+    i has neighbour pidx[p] and pf[p] = V_j grad W_ij (float32, (P, dim)). Streaming 12 bytes
+    per pair makes a sweep less than half as long as gathering the neighbour's position
+    (docs/developer/performance.md), and the minimum image of periodic axes is then applied
+    here only.
 
     With the pair cache, ``pv[p] = m_j (x_ij . grad W_ij) / (r^2 + eta^2)`` (float32) too: the
     viscous weight of the pair in [MFZ97] eq. (8), which :func:`nonpressure_pass` can read
@@ -149,9 +149,8 @@ def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, want, den
         # kernels evaluated over it in a second loop, one without indirect loads, which LLVM
         # vectorises: the square root and the division four pairs at a time. (Also needed:
         # error_model="numpy", since Python's ZeroDivisionError check is an early exit that
-        # keeps a loop scalar.) Measured, the bench scene at t = 0.4 s, two threads, minimum
-        # of 40: this pass 21.3 -> 14.5 ms (and the DFSPH step 64 -> 55 ms, with the cached
-        # viscosity's 2.4 -> 1.6 ms from the same error model). Only offsets and masses: not
+        # keeps a loop scalar.) The pass takes two thirds of the time it did scalar
+        # (docs/developer/performance.md). Only offsets and masses: not
         # gather_neighbours, whose velocities and densities this pass does not read.
         for t in range(nc):
             j = U(nbrf[row + t])
@@ -309,8 +308,8 @@ def normals_pass(x, mass, rho, nbr, nbr_count, period, kern, out, pair_cache=Non
     """n_i of [AAT13] into ``out``. With ``pair_cache`` = (pair_start, pidx, pf) of this step's
     :func:`density_pass` (positions unchanged since) the sum reads the cached V_j grad W_ij:
     n_i = h rho0 sum_j pf_ij / rho_j, the same formula with the gradient in float32 and no
-    kernel evaluated (measured, one thread, the bench's state at t = 0.4 s with surface
-    tension: 37-41 ms for the pass that gathers positions, 4.1 ms from the cache)."""
+    kernel evaluated: a tenth of the time of the pass that gathers positions
+    (docs/developer/performance.md)."""
     if pair_cache is not None:
         pair_start, pidx, pf = pair_cache
         parallel.run(_normals_cached_range, x.shape[0], rho, rest_density, kern.h, pair_start, pidx, pf, out,
@@ -383,8 +382,8 @@ def nonpressure_pass(x, v, mass, rho, nbr, nbr_count, period, kern, rest_density
 
     ``pair_cache`` = (pair_start, pidx, pv) of this step's :func:`density_pass` (the positions
     unchanged since): the viscosity then reads the pairs' viscous weights pv instead of
-    gathering positions and evaluating the kernel (the same formula, the weight in float32;
-    measured, one thread, 3D dam break with 64k particles: 47 -> 10 ms); with surface tension
+    gathering positions and evaluating the kernel (the same formula, the weight in float32; a
+    fifth of the time, docs/developer/performance.md); with surface tension
     only the cohesion loop gathers positions.
     """
     if pair_cache is None:
@@ -566,8 +565,8 @@ def _advect_range(x, v, dt, period, lower, upper, planes, poly_start, spheres, r
             clamped += 1
         # non-finite test on the stored bits (an all-ones exponent is inf or NaN), as in
         # physics/forces.py: fast-math may fold a floating-point isfinite() to true, and a
-        # separate NumPy pass cost 2.6 ms a call (3D, 64k particles). The two copies stay: one
-        # inlined helper for both made the muller2003 force pass 4-5 % slower (measured, 2D 10k)
+        # separate NumPy pass costs a pass over x and v. The two copies stay: one inlined helper
+        # for both made the muller2003 force pass slower (docs/developer/performance.md)
         if check:
             finite = True
             for d in range(dim):

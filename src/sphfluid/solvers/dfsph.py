@@ -171,10 +171,9 @@ def _bnd_setup_range(active, bf_start, bf_pair, bf_fluid, fb_g, fb_w, push_norma
       reaction enters its diagonal (the second sum of [BK17] eq. (11)).
 
     The same arithmetic as the six passes it replaces (a boundary-major copy, the projection both
-    ways, the boundary density, alpha twice), which took 3.2-3.3 ms a step at the bench's t = 0.8 s on
-    two threads (per-pass profile). This pass alone there, minimum of 30 calls: 1.14 ms on two threads
-    (2.24 on one), against 0.92 + 0.39 (1.76 + 0.73) with the fluid-major projection as a pass of its
-    own: the scattered writes to fb_gn cost less than a second pass over the pairs."""
+    ways, the boundary density, alpha twice), in one read of each pair: less than half their time.
+    The scattered writes to fb_gn cost less than a second pass over the pairs would (the figures:
+    the decisions table of docs/developer/performance.md)."""
     dim = fb_g.shape[1]
     for a in range(start, stop):
         b = active[a]

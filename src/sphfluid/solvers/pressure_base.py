@@ -3,7 +3,7 @@ particles, the cubic spline / Wendland kernels, the non-pressure forces, the ada
 time step, periodic axes, and the advection with its last-resort clamp.
 
 Each solver module implements its own pressure recipe in ``step``; this base class only
-holds the pieces (STYLE.md 2: one interface, swapped by instance).
+holds the pieces (one interface, the solver swapped by instance).
 
 Adaptive time step (:meth:`ParticleSolver.time_step`), h the support radius:
 

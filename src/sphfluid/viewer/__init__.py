@@ -70,7 +70,7 @@ def add_view_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPars
     parser.add_argument("--set", dest="sets", action="append", default=[], metavar="KEY=VALUE",
                         help="override a parameter (repeatable), e.g. --set viscosity=2 --set gravity=0,-9.81")
     parser.add_argument("--substeps", type=int, default=None,
-                        help="simulation steps per drawn frame (default 4); fixed, so a session is reproducible")
+                        help="simulation steps per drawn frame (default 4); fixed, so a run of clicks is reproducible")
     parser.add_argument("--paused", action="store_true", help="start paused")
     parser.add_argument("--benchmark-frames", type=int, default=0, metavar="N",
                         help="run N frames, print frame-time statistics (simulation vs drawing), exit")

@@ -228,8 +228,8 @@ class ViewerApp:
         benchmark's drawing time stays the time spent drawing. It comes after the
         simulation, not before: the solver's worker threads poll for work a little
         while after a step (parallel.py), and doing that during the wait, not during
-        the drawing, spares the drawing thread their fight for the GIL (measured at 30
-        fps: 10 ms of worker CPU a frame otherwise, and a slower drawing thread).
+        the drawing, spares the drawing thread their fight for the GIL (measured:
+        docs/developer/performance.md).
         """
         fps = self.max_fps
         if fps <= 0:

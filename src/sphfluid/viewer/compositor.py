@@ -26,7 +26,7 @@ just before each swap in one of two colours that differ by one step of blue, mus
 read back at the start of the next frame as written; where a driver does not
 preserve the back buffer (page flipping on a GPU, a reallocated buffer after a
 resize) it does not, and the frame is drawn in full. After repeated misses the
-keeping is switched off for the session.
+keeping is switched off until the window closes.
 
 The module reads the windows' draw lists through imgui_bundle's buffer addresses
 (vertex layout ImDrawVert: pos 2 x f32, uv 2 x f32, colour u32; indices

@@ -285,8 +285,8 @@ class Renderer:
 
         One clear of the whole framebuffer: llvmpipe (Mesa's software rasteriser) does
         that as a per-tile fill, while a clear of part of it (scissored, or with a
-        viewport) is drawn as a quad, ~2.5 ns a pixel: 2 ms for the fluid view, 1 ms for
-        the panels' area at 1280 x 800. So the panels and the fluid view share one
+        viewport) is drawn as a quad, pixel by pixel (docs/developer/performance.md).
+        So the panels and the fluid view share one
         background colour (ImGui's window backgrounds are transparent, see app.py) and
         :meth:`render` is told not to clear again (``clear=False``).
         """

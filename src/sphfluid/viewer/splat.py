@@ -2,12 +2,10 @@
 that one GL pass shows.
 
 Why: on Mesa's software rasteriser (llvmpipe) a GL point costs about half a
-microsecond of set-up and rasterisation whatever its size, so 10 000 three-pixel
-sprites took ~6 ms of CPU a frame and 50 000 about five times that. Writing the same
-discs into an RGBA image is ~0.1 us a particle in Numba; the picture then reaches
-the window as a texture drawn over the screen tiles that hold particles (pixels
-cost ~6 ns each there, so only the occupied 32 x 32 tiles are drawn, not the whole
-view). On a GPU the GL points are faster, so the renderer uses this path only on
+microsecond of set-up and rasterisation whatever its size, and writing the same discs
+into an RGBA image in Numba costs a fifth of that (docs/developer/performance.md); the
+picture then reaches the window as a texture drawn over the screen tiles that hold
+particles (only the occupied 32 x 32 tiles are drawn, not the whole view). On a GPU the GL points are faster, so the renderer uses this path only on
 software OpenGL (renderer.py decides).
 
 2D (:func:`splat_discs`, :class:`DiscSplatter`): the picture is the one the
