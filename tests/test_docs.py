@@ -14,6 +14,8 @@ from sphfluid.params import markdown_table
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 sys.path.insert(0, str(ROOT / "tools"))
+sys.path.insert(0, str(DOCS / "_ext"))
+import benchtables  # noqa: E402
 import update_readme  # noqa: E402
 
 
@@ -71,3 +73,18 @@ def test_every_page_of_the_manual_is_in_a_toctree():
     entries = _toctree_entries()
     pages = {str(p.relative_to(DOCS).with_suffix("")) for p in DOCS.rglob("*.md") if "_build" not in p.parts}
     assert pages - entries - {"index"} == set()
+
+
+def test_benchmarks_page_renders_every_results_file_with_its_machine():
+    import json
+
+    files = sorted((ROOT / "benchmarks").glob("*.json"))
+    assert files, "benchmarks/ holds no results file"
+    text = benchtables.render_all()
+    for f in files:
+        d = json.loads(f.read_text())
+        assert f"`{f.name}`" in text
+        assert f"{d['machine']['cpus']} cores" in text and f"Numba {d['machine']['numba']}" in text
+        for row in d.get("throughput", []):
+            assert f"{row['particles']:,}" in text
+    assert (DOCS / "developer" / "benchmarks.md").read_text().count(benchtables.MARKER) == 1
