@@ -22,6 +22,7 @@ import numpy as np
 from . import scenes as _scenes
 from . import solvers as _solvers
 from .guard import UnstableSimulation, diagnose, suggest_time_step
+from .monitor import StepMonitor
 from .neighbors import NeighborGrid
 from .params import Params
 from .scenes.sampling import sample_fluid
@@ -67,6 +68,8 @@ class Simulation:
         self.solver.initialize_fields(self.state, self.grid, self.params)
         self.wall_time = 0.0
         self.last_stats = None
+        self.free_dt: float | None = None
+        self.monitor = StepMonitor(self)
 
     def _new_grid(self) -> NeighborGrid:
         return NeighborGrid(self.geometry.lower, self.geometry.upper, self.params.support_radius)
@@ -109,11 +112,23 @@ class Simulation:
             self.state.permute(self.grid.order)
         self.solver.update_neighbors(self.grid, self.state, self.params)
 
-    def step(self) -> StepStats:
-        """Advance by one time step; raises UnstableSimulation (state kept) if the guard trips."""
+    def step(self, max_dt: float | None = None, until: float | None = None) -> StepStats:
+        """Advance by one time step; raises UnstableSimulation (state kept) if the guard trips.
+
+        ``max_dt`` caps the step; ``until`` makes it land exactly on that time if the step
+        the solver chose reaches it (``state.time`` becomes ``until``, not a rounded sum),
+        or take half the remaining time if a full step would leave less than a step behind,
+        so no sliver of a step is left. The solver's own choice (its CFL step, or
+        muller2003's fixed ``time_step``) is only ever shortened. ``self.free_dt`` is that
+        choice; a solver with a step ramp is told the unshortened one (``shortened_step``),
+        so that landing on a time never throttles the next step.
+        """
         t0 = _time.perf_counter()
         self._neighbors()
-        dt = self.solver.time_step(self.state, self.params)
+        dt_free = self.solver.time_step(self.state, self.params)
+        dt, land = landing_step(self.state.time, dt_free, max_dt, until)
+        self.free_dt = dt_free
+        self.monitor.before_step(self, dt_free)
         try:
             stats = self.solver.step(self.state, self.grid, self.params, dt, self.forcing)
         except InstabilityDetected as exc:
@@ -123,32 +138,48 @@ class Simulation:
             msg = (f"unstable at t = {self.state.time:.4g} s (step {self.state.step}): {exc.reason}. "
                    f"Likely cause: {advice}. The last good state is kept.")
             raise UnstableSimulation(msg, self.state.time, self.state.step) from None
-        self.state.time += dt
+        if dt < dt_free:
+            keep = getattr(self.solver, "shortened_step", None)
+            if keep is not None:
+                keep(dt, dt_free)
+        self.state.time = float(until) if land else self.state.time + dt
         self.state.step += 1
         self.last_stats = stats
+        self.monitor.after_step(self, stats)
         self.wall_time += _time.perf_counter() - t0
         return stats
 
     def run(self, until: float | None = None, steps: int | None = None,
-            callback: Callable[["Simulation", StepStats], Any] | None = None) -> StepStats | None:
+            callback: Callable[["Simulation", StepStats], Any] | None = None,
+            progress: bool = False) -> StepStats | None:
         """Step until simulated time ``until`` (default: the scene's end time) or for ``steps`` steps.
 
+        With ``until`` the last step is shortened to end exactly at ``until``.
         ``callback(sim, stats)`` runs after each step; returning False stops the run.
+        ``progress=True`` shows a progress bar (tqdm.auto: a widget in Jupyter) in
+        simulated time, or in steps when only ``steps`` is given.
         """
         if until is None and steps is None:
             until = self.scene.end_time
         stats = self.last_stats
+        bar = _progress_bar(self, until, steps) if progress else None
         n = 0
-        while True:
-            if steps is not None and n >= steps:
-                break
-            # half a step of tolerance, so `until` lands on the nearest step
-            if until is not None and self.state.time + 0.5 * self.solver.time_step(self.state, self.params) > until:
-                break
-            stats = self.step()
-            n += 1
-            if callback is not None and callback(self, stats) is False:
-                break
+        try:
+            while True:
+                if steps is not None and n >= steps:
+                    break
+                if until is not None and not self.state.time < until:
+                    break
+                t_before = self.state.time
+                stats = self.step(until=until)
+                n += 1
+                if bar is not None:
+                    bar.update(1 if until is None else self.state.time - t_before)
+                if callback is not None and callback(self, stats) is False:
+                    break
+        finally:
+            if bar is not None:
+                bar.close()
         return stats
 
     # --- push/pull (the viewer's mouse; scripts can use it too) -----------------------
@@ -178,3 +209,35 @@ class Simulation:
             "mean_density": float(s.rho.mean()),
             "solver_iterations": st.iterations if st else 0,
         }
+
+
+def landing_step(time: float, dt: float, max_dt: float | None = None, until: float | None = None) -> tuple[float, bool]:
+    """(the step to take, whether it lands on ``until``) for a solver's step ``dt`` at ``time``.
+
+    The step is at most ``max_dt``. Towards ``until``: a step that reaches it (to within
+    one part in 1e9 of a step, round-off) lands on it; one that would leave less than a
+    full step takes half of what remains (so the smallest step is half a full one, never
+    a sliver).
+    """
+    if max_dt is not None and max_dt < dt:
+        dt = float(max_dt)
+    if until is None:
+        return dt, False
+    remaining = float(until) - time
+    if remaining <= 0.0:  # already there (or past): an ordinary step
+        return dt, False
+    if remaining <= dt * (1.0 + 1e-9):
+        return remaining, True
+    if remaining < 2.0 * dt:
+        return 0.5 * remaining, False
+    return dt, False
+
+
+def _progress_bar(sim: Simulation, until: float | None, steps: int | None):
+    """A tqdm.auto bar over simulated seconds (or steps): a widget in notebooks, text elsewhere."""
+    from tqdm.auto import tqdm  # noqa: PLC0415 - only runs with progress=True need it
+
+    if until is not None:
+        return tqdm(total=max(float(until) - sim.time, 0.0), desc=f"{sim.scene.name} {sim.dim}D", unit="s",
+                    bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated [{elapsed}<{remaining}]")
+    return tqdm(total=steps, desc=f"{sim.scene.name} {sim.dim}D", unit="step")

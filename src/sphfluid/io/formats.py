@@ -38,6 +38,7 @@ import contextlib
 import errno
 import importlib
 import importlib.util
+import json
 import os
 from pathlib import Path
 from typing import Callable, Iterator, Protocol
@@ -148,8 +149,16 @@ def scene_toml(sim) -> str:
     return sim.scene.to_toml(sim.params.as_dict())
 
 
+def frame_units(sim, names) -> str:
+    """The units of a frame's fields as JSON text (``{"x": "m", "mass": "kg/m (per metre of depth)", ...}``)."""
+    from ..units import units_for  # noqa: PLC0415
+
+    return json.dumps(units_for(names, sim.dim))
+
+
 class NpzWriter:
-    """frames/frame_00042.npz: every particle field by name, plus time and step."""
+    """frames/frame_00042.npz: every particle field by name, plus time, step, dim and
+    ``units`` (JSON text: each field's unit; 2D extensive ones are per metre of depth)."""
 
     extension = "npz"
 
@@ -159,7 +168,9 @@ class NpzWriter:
     def write(self, index: int, sim) -> None:
         path = self.dir / f"frame_{index:05d}.npz"
         with atomic_file(path) as tmp, open(tmp, "wb") as fh:
-            np.savez(fh, time=sim.state.time, step=sim.state.step, **frame_fields(sim))
+            fields = frame_fields(sim)
+            np.savez(fh, time=sim.state.time, step=sim.state.step, dim=np.int64(sim.dim),
+                     units=np.array(frame_units(sim, fields)), **fields)
 
     def close(self, sim) -> None:
         pass

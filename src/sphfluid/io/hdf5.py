@@ -11,6 +11,7 @@ dataset with time as the first axis; rows are in particle-id order)::
     /step         (T,)            int64
     /frame        (T,)            int64, the output frame index
     /fields/x     (T, n, dim)     float64, attrs unit, ...   every field of sim.state.fields(),
+                                  (2D mass: unit "kg/m (per metre of depth)")
     /fields/v     (T, n, dim)                                 the solver's own ones included
     /fields/rho   (T, n)
     ...
@@ -34,10 +35,10 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from ..units import units_for
 from .formats import OutputError, commit, ensure_dir, frame_fields, os_reason, scene_toml
 
 FILE_NAME = "particles.h5"
-UNITS = {"x": "m", "v": "m/s", "a": "m/s^2", "rho": "kg/m^3", "p": "Pa", "mass": "kg", "id": "1"}
 
 
 class Hdf5Writer:
@@ -87,17 +88,18 @@ class Hdf5Writer:
         f["time"].attrs["unit"] = "s"
         f.create_group("fields")
         for name, arr in fields.items():
-            self._add_field(f, name, arr, 0)
+            self._add_field(f, name, arr, 0, sim.dim)
         return f
 
     @staticmethod
-    def _add_field(f: h5py.File, name: str, arr: np.ndarray, length: int) -> None:
+    def _add_field(f: h5py.File, name: str, arr: np.ndarray, length: int, dim: int) -> None:
         fill = np.nan if np.issubdtype(arr.dtype, np.floating) else 0
         ds = f["fields"].create_dataset(name, shape=(length, *arr.shape), maxshape=(None, *arr.shape),
                                         dtype=arr.dtype, chunks=(1, *arr.shape), compression="gzip",
                                         compression_opts=1, shuffle=True, fillvalue=fill)
-        if name in UNITS:
-            ds.attrs["unit"] = UNITS[name]
+        unit = units_for([name], dim).get(name)
+        if unit:  # 2D extensive fields (mass) are per metre of depth (sphfluid/units.py)
+            ds.attrs["unit"] = unit
 
     # --- writing ------------------------------------------------------------------------
     def write(self, index: int, sim) -> None:
@@ -120,7 +122,7 @@ class Hdf5Writer:
             f["frame"][k] = index
             for name, arr in fields.items():
                 if name not in f["fields"]:  # a solver field that appeared mid-run: NaN (or 0) before
-                    self._add_field(f, name, arr, k + 1)
+                    self._add_field(f, name, arr, k + 1, sim.dim)
                     f.attrs["fields"] = list(f["fields"])
                 f["fields"][name][k] = arr
             f.flush()

@@ -7,7 +7,8 @@ name: scalars as one property (``rho``, ``p``, ``mass``), vectors split per axis
 ``red green blue`` (uchar, the conventional PLY vertex-colour properties that
 Blender and Houdini import as a colour attribute) with the speed colour map. PLY has no 64-bit types, so floats
 are stored as float32 and ``id`` as int32 (exact below 2^31 particles). The frame's time
-is a header comment ``time 0.0333333``. The files are numbered by output frame (five
+is a header comment ``time 0.0333333``, followed by ``step 42``, ``dim 2`` and one
+``unit NAME UNIT`` comment per core field (``unit mass kg/m (per metre of depth)`` in 2D). The files are numbered by output frame (five
 digits), the form that sequence importers take (Houdini: a File SOP on
 ``frame_`padzero(5, $F - 1)`.ply``).
 """
@@ -19,6 +20,7 @@ from pathlib import Path
 import numpy as np
 from plyfile import PlyData, PlyElement
 
+from ..units import units_for
 from .formats import atomic_file, ensure_dir, frame_fields, speed
 from .render import colormap, speed_scale
 
@@ -66,8 +68,10 @@ class PlyWriter:
 
     def write(self, index: int, sim) -> None:
         verts = vertex_array(frame_fields(sim), self.color_scale)
+        units = units_for(["x", "v", "a", "rho", "p", "mass", "speed"], sim.dim)
         ply = PlyData([PlyElement.describe(verts, "vertex")], text=False, byte_order="<",
-                      comments=["sphfluid particles", f"time {sim.state.time!r}", f"step {sim.state.step}"])
+                      comments=["sphfluid particles", f"time {sim.state.time!r}", f"step {sim.state.step}",
+                                f"dim {sim.dim}"] + [f"unit {k} {u}" for k, u in units.items()])
         with atomic_file(self.dir / f"frame_{index:05d}.ply") as tmp:
             ply.write(str(tmp))
 

@@ -47,8 +47,13 @@ def speed_scale(sim) -> float:
     """Speed that maps to the top of the colour map: the free-fall speed over the domain height.
 
     Fixed for the whole run (a per-frame maximum would make the colours flicker);
-    with no gravity, 1.5 x the fastest initial speed, at least 0.1 m/s.
+    with no gravity, 1.5 x the fastest initial speed, at least 0.1 m/s. A run sets
+    ``sim.video_speed_scale`` to the scale of its start and carries it in its checkpoint
+    (io/run.py), so a resumed run colours as the uninterrupted one.
     """
+    fixed = getattr(sim, "video_speed_scale", None)
+    if fixed:
+        return float(fixed)
     g = float(np.linalg.norm(np.asarray(sim.params.gravity, dtype=float)))
     lower, upper = np.asarray(sim.scene.domain_lower), np.asarray(sim.scene.domain_upper)
     height = float(upper[1] - lower[1])

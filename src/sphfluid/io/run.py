@@ -51,6 +51,7 @@ import numpy as np
 
 from ..guard import UnstableSimulation
 from ..logs import RUN_LOG_FILE, get_logger, run_log
+from ..units import diagnostic_units
 from . import checkpoint as _checkpoint
 from . import formats as _formats
 
@@ -236,8 +237,10 @@ class RunFolder:
 class FrameSchedule:
     """Frames at a fixed rate in *simulated* time: frame k is due at start + k / rate.
 
-    A frame is written at the first step that lands within half a step of its time; if
-    one step covers several frame times, one frame is written (never duplicates).
+    The run loop lands a step exactly on each frame time (:meth:`next_time`, passed to
+    ``Simulation.step(until=...)``), so frame k is written at t = start + k / rate. If one
+    step covers several frame times (a run resumed from an older checkpoint), one frame
+    is written (never duplicates).
     """
 
     def __init__(self, frame_rate: float, start_time: float = 0.0):
@@ -247,11 +250,15 @@ class FrameSchedule:
         self.start = float(start_time)
         self.next_k = 1
 
+    def next_time(self) -> float:
+        """The simulated time of the next frame."""
+        return self.start + self.next_k / self.rate
+
     def due(self, time: float, dt: float) -> bool:
-        return time + 0.5 * dt >= self.start + self.next_k / self.rate
+        return time + 1e-9 * dt >= self.next_time()
 
     def advance(self, time: float, dt: float) -> None:
-        self.next_k = max(self.next_k + 1, math.floor((time + 0.5 * dt - self.start) * self.rate) + 1)
+        self.next_k = max(self.next_k + 1, math.floor((time + 1e-9 * dt - self.start) * self.rate) + 1)
 
 
 @dataclass
@@ -280,6 +287,7 @@ class RunPlan:
     start_wall: float = 0.0  # sim.wall_time (stepping seconds) when the run started
     checkpoint_every: int | None = None
     checkpoint_seconds: float | None = DEFAULT_CHECKPOINT_SECONDS
+    speed_scale: float | None = None  # the colour scale of the rendered outputs, fixed for the run
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -290,10 +298,11 @@ class RunPlan:
         return cls(**{k: v for k, v in d.items() if k in known})
 
     def reached(self, sim) -> bool:
-        """Whether the target is met (the same test ``Simulation.run`` stops on)."""
+        """Whether the target is met (the same test ``Simulation.run`` stops on: the last step
+        lands exactly on the end time)."""
         if self.end_step is not None:
             return sim.step_count >= self.end_step
-        return sim.time + 0.5 * sim.solver.time_step(sim.state, sim.params) > self.end_time
+        return not sim.time < self.end_time
 
 
 class _InterruptFlag:
@@ -346,16 +355,18 @@ class _StepWatch:
 
     def observe(self, sim, stats) -> None:
         limit = sim.params.time_step
-        if stats.dt < limit * (1.0 - 1e-12):
+        # the step the solver chose; a step shortened to land on a frame time is no clamp
+        dt = sim.free_dt if getattr(sim, "free_dt", None) is not None else stats.dt
+        if dt < limit * (1.0 - 1e-12):
             if not self.dt_clamped:
                 # for the adaptive solvers time_step is only the upper bound: a shorter step is the
                 # design (the CFL limit, the start's ramp), worth a line in run.log, not a warning
                 log.log(logging.INFO if sim.solver.adaptive_step else logging.WARNING,
                         "time step clamped: dt = %.4g s < time_step = %.4g s by the solver's stability "
                         "limits (CFL, viscosity) at t = %.4g s (step %d); run.log counts further clamps",
-                        stats.dt, limit, sim.time, sim.step_count)
+                        dt, limit, sim.time, sim.step_count)
             self.dt_clamped += 1
-            self.min_dt = min(self.min_dt, stats.dt)
+            self.min_dt = min(self.min_dt, dt)
         clamped = int(stats.extra.get("clamped", 0) or 0)
         if clamped:
             if not self.wall_clamped_steps:
@@ -541,6 +552,7 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
             "resumes": plan.resumes,
             "checkpoint": CHECKPOINT_FILE if (folder.path / CHECKPOINT_FILE).exists() else None,
             "diagnostics": sim.diagnostics(),
+            "units": diagnostic_units(sim.dim),  # of the diagnostics; 2D extensive ones per metre of depth
         }
         if message:
             d["message"] = message
@@ -596,6 +608,12 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
         interrupted_by_flag = False
         try:
             with _InterruptFlag() as interrupt:
+                if plan.speed_scale is None:  # a new run (or a checkpoint from before it was kept)
+                    from .render import speed_scale  # noqa: PLC0415
+
+                    plan.speed_scale = speed_scale(sim)
+                # the rendered outputs colour by this scale, the same after a resume (io/render.py)
+                sim.video_speed_scale = plan.speed_scale
                 folder.open_writers(sim, plan.formats)
                 if resumed_from is None:
                     folder.write_frame(sim)
@@ -612,12 +630,15 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
                         progress.update(s)
                     return not interrupt.set
 
+                def next_stop() -> float:
+                    # every step is shortened only to land exactly on the next frame time or the end
+                    t = schedule.next_time()
+                    return t if plan.end_time is None or t < plan.end_time else plan.end_time
+
                 try:
-                    if not plan.reached(sim):
-                        if plan.end_step is not None:
-                            sim.run(steps=plan.end_step - sim.step_count, callback=after_step)
-                        else:
-                            sim.run(until=plan.end_time, callback=after_step)
+                    while not plan.reached(sim):
+                        if after_step(sim, sim.step(until=next_stop())) is False:
+                            break
                     if interrupt.set and not plan.reached(sim):
                         interrupted_by_flag = True
                         status = INTERRUPTED
@@ -654,6 +675,7 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
                 progress.close()
             folder.close_writers(sim, resumable=status == INTERRUPTED)
         watch.report()
+        sim.monitor.report(sim)
         final = summary(status, message)
         folder.write_summary(final)
         log.info("%s: %d steps to t = %.6g s, %d frames, %.3g s wall%s", status, final["steps"], sim.time,

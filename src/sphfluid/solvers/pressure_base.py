@@ -389,6 +389,12 @@ class ParticleSolver(Solver):
         self.last_accel_max = float(saved.get("last_accel_max", 0.0))
         self._dt_key = None
 
+    def shortened_step(self, dt: float, dt_free: float) -> None:
+        """The step just taken was shortened from ``dt_free`` (Simulation.step: to land on a frame
+        or the end time): the ramp grows from the step this solver chose, so landing on a time
+        does not throttle the steps after it."""
+        self._last_dt = dt_free
+
     def note_step(self, dt: float, converged: bool, iterations: int = 0) -> None:
         """Record the step just taken, for the ramp of :meth:`time_step` (``iterations``: of the
         density solve, which the next step follows; 0 for solvers without one)."""

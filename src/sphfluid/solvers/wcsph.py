@@ -188,6 +188,17 @@ class WCSPH(ParticleSolver):
         """c_s = v_max / sqrt(eta) [BT07]."""
         return params.expected_max_speed / math.sqrt(params.density_variation)
 
+    premise_parameter = "expected_max_speed"
+
+    def premise_speed(self, params) -> float:
+        """The speed the sound speed is chosen for: a faster flow compresses more than planned
+        (sphfluid/monitor.py warns)."""
+        return params.expected_max_speed
+
+    def premise_density_variation(self, params) -> float:
+        """The density variation eta the sound speed is chosen for (sphfluid/monitor.py warns at 3 eta)."""
+        return params.density_variation
+
     def stiffness(self, params) -> float:
         """B = rho0 c_s^2 / gamma of the Tait equation (Pa)."""
         return params.rest_density * self.sound_speed(params) ** 2 / TAIT_GAMMA
