@@ -4,10 +4,12 @@
     sim = sphfluid.Simulation.from_scene("dam-break", dim=2)
     sim.run(until=1.0)
     sim.state.x   # (n, 2) positions, metres
+    run = sphfluid.load_run("runs/mine")   # a run folder back in Python (frames read lazily)
 """
 
 from .guard import UnstableSimulation
 from .params import ParameterError, Params, all_parameters
+from .results import load_run
 from .scenes import SceneError
 from .simulation import Simulation
 from .state import State
@@ -15,4 +17,4 @@ from .state import State
 __version__ = "0.1.0"
 
 __all__ = ["Simulation", "State", "Params", "all_parameters", "ParameterError", "SceneError", "UnstableSimulation",
-           "__version__"]
+           "load_run", "__version__"]
