@@ -9,9 +9,9 @@ logging configured sees it on stderr through Python's last-resort handler):
 * **the time step cut by one particle's speed.** The adaptive solvers take
   dt <= cfl_number h / v_max, so one particle at 1e6 m/s cuts every step to 1e-8 s and the
   run crawls. The warning names the particle (its id) and its speed when the CFL limit acts
-  and the speed is more than :data:`SPEED_MARGIN` times the fastest speed the scene's
-  energy allows: sqrt(v0^2 + 2 |g| H), v0 the fastest initial speed and H the domain's
-  extent along gravity.
+  and the speed is more than :data:`SPEED_MARGIN` times the free-fall speed over the
+  domain, sqrt(2 |g| H), H the domain's extent along gravity (initial velocities are not
+  counted in: a scene that starts a particle at 1e6 m/s is what the warning is for).
 * **a solver's premise speed passed.** A solver whose accuracy rests on the flow staying
   below a speed (WCSPH chooses its sound speed for ``expected_max_speed``,
   c_s = v_max / sqrt(eta), Becker & Teschner 2007) says so through a method
@@ -35,10 +35,10 @@ from .logs import get_logger
 
 log = get_logger("monitor")
 
-#: the time-step warning: a particle this many times faster than the free-fall bound of the
-#: scene. Measured: the 2D library dam break under wcsph (dx = 16 mm) throws single particles
-#: at the wall impact to 2.1 times sqrt(2 g H); a factor 10 (100 times the specific energy the
-#: scene holds) is never a flow, always a particle gone wrong (or an initial speed set by mistake).
+#: the time-step warning: a particle this many times faster than a fall through the domain.
+#: Measured: the 2D library dam break under wcsph (dx = 16 mm) throws single particles at the
+#: wall impact to 2.1 times sqrt(2 g H); a factor 10 (100 times the specific energy a fall gives)
+#: is no gravity-driven flow, but a particle gone wrong or a large initial speed.
 SPEED_MARGIN = 10.0
 #: the advice for a broken premise speed: this times the largest speed seen
 PREMISE_ADVICE = 1.5
@@ -58,22 +58,19 @@ def _fastest(sim) -> tuple[int, float]:
     return int(sim.state.id[i]), float(math.sqrt(s2[i]))
 
 
-def free_fall_speed(sim, v0: float) -> float:
-    """sqrt(v0^2 + 2 |g| H): the fastest speed the scene's energy allows a particle, H the
-    domain's extent along gravity."""
+def free_fall_speed(sim) -> float:
+    """sqrt(2 |g| H), H the domain's extent along gravity: the speed of a fall through the domain."""
     g = np.asarray(sim.params.gravity, dtype=float)[: sim.dim]
     gn = float(np.linalg.norm(g))
     extent = np.asarray(sim.scene.domain_upper, dtype=float) - np.asarray(sim.scene.domain_lower, dtype=float)
     height = float(np.abs(g) @ extent[: g.size]) / gn if gn > 0 else 0.0
-    return math.sqrt(v0 * v0 + 2.0 * gn * height)
+    return math.sqrt(2.0 * gn * height)
 
 
 class StepMonitor:
     """The warnings above for one simulation, each logged once (see the module docstring)."""
 
     def __init__(self, sim):
-        v = sim.state.v
-        self.v0 = float(np.sqrt(np.einsum("ij,ij->i", v, v)).max()) if v.size else 0.0
         self.warned: set[str] = set()
         self.max_speed = 0.0  # the largest speed after any step seen
         self.premise_advice: float | None = None  # the expected_max_speed the warning advised
@@ -86,8 +83,9 @@ class StepMonitor:
         if not dt < params.time_step:
             return
         st = sim.last_stats
-        speed = st.max_speed if st is not None else self.v0
-        bound = SPEED_MARGIN * free_fall_speed(sim, self.v0)
+        speed = st.max_speed if st is not None else _fastest(sim)[1]
+        fall = free_fall_speed(sim)
+        bound = SPEED_MARGIN * fall
         if not speed > bound or not math.isfinite(speed):
             return
         if params.cfl_number * params.support_radius / speed > params.time_step:
@@ -95,10 +93,9 @@ class StepMonitor:
         self.warned.add("time_step")
         pid, s = _fastest(sim)
         log.warning("particle %d moves at %.3g m/s and cuts the time step to dt = %.3g s (time_step = %g s, "
-                    "cfl_number = %g) at t = %.4g s: %.0f times the fastest speed the scene's height and initial "
-                    "velocities allow (%.3g m/s); check the scene's initial velocities and forces",
-                    pid, s, dt, params.time_step, params.cfl_number, sim.time,
-                    s / max(free_fall_speed(sim, self.v0), 1e-300), free_fall_speed(sim, self.v0))
+                    "cfl_number = %g) at t = %.4g s, %.3g times the speed of a fall through the domain (%.3g m/s); "
+                    "check the scene's initial velocities and forces", pid, s, dt, params.time_step,
+                    params.cfl_number, sim.time, s / fall if fall > 0 else math.inf, fall)
 
     # --- after a step: the premises of the solver ------------------------------------------
     def after_step(self, sim, stats) -> None:
