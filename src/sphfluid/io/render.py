@@ -54,10 +54,14 @@ def speed_scale(sim) -> float:
     fixed = getattr(sim, "video_speed_scale", None)
     if fixed:
         return float(fixed)
-    g = float(np.linalg.norm(np.asarray(sim.params.gravity, dtype=float)))
-    lower, upper = np.asarray(sim.scene.domain_lower), np.asarray(sim.scene.domain_upper)
-    height = float(upper[1] - lower[1])
-    v = sim.state.v
+    return speed_scale_for(sim.params.gravity, sim.scene.domain_lower, sim.scene.domain_upper, sim.state.v)
+
+
+def speed_scale_for(gravity, lower, upper, v: np.ndarray) -> float:
+    """:func:`speed_scale` from its ingredients: gravity, the domain, the velocities at the start."""
+    g = float(np.linalg.norm(np.asarray(gravity, dtype=float)))
+    height = float(np.asarray(upper)[1] - np.asarray(lower)[1])
+    v = np.asarray(v, dtype=float)
     v0 = float(np.sqrt(np.einsum("ij,ij->i", v, v)).max()) if v.size else 0.0
     return max(math.sqrt(2.0 * g * height), 1.5 * v0, 0.1)
 
