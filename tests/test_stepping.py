@@ -52,6 +52,7 @@ def test_landing_step_rules():
     assert landing_step(0.95, 0.1, until=1.0) == (pytest.approx(0.05), True)
     dt, land = landing_step(0.85, 0.1, until=1.0)  # 0.15 left: two steps of 0.075, not 0.1 + 0.05
     assert dt == pytest.approx(0.075) and not land
+    assert landing_step(0.85, 0.1, until=1.0, even=False) == (0.1, False)  # full steps, then what remains
     assert landing_step(0.0, 0.1, max_dt=0.01) == (0.01, False)
     assert landing_step(1.0, 0.1, until=1.0) == (0.1, False)  # already there: an ordinary step
 

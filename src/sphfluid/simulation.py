@@ -112,13 +112,13 @@ class Simulation:
             self.state.permute(self.grid.order)
         self.solver.update_neighbors(self.grid, self.state, self.params)
 
-    def step(self, max_dt: float | None = None, until: float | None = None) -> StepStats:
+    def step(self, max_dt: float | None = None, until: float | None = None, even: bool = True) -> StepStats:
         """Advance by one time step; raises UnstableSimulation (state kept) if the guard trips.
 
         ``max_dt`` caps the step; ``until`` makes it land exactly on that time if the step
         the solver chose reaches it (``state.time`` becomes ``until``, not a rounded sum),
-        or take half the remaining time if a full step would leave less than a step behind,
-        so no sliver of a step is left. The solver's own choice (its CFL step, or
+        and with ``even`` take half the remaining time if a full step would leave less than
+        a step behind, so no sliver of a step is left (see :func:`landing_step`). The solver's own choice (its CFL step, or
         muller2003's fixed ``time_step``) is only ever shortened. ``self.free_dt`` is that
         choice; a solver with a step ramp is told the unshortened one (``shortened_step``),
         so that landing on a time never throttles the next step.
@@ -126,7 +126,7 @@ class Simulation:
         t0 = _time.perf_counter()
         self._neighbors()
         dt_free = self.solver.time_step(self.state, self.params)
-        dt, land = landing_step(self.state.time, dt_free, max_dt, until)
+        dt, land = landing_step(self.state.time, dt_free, max_dt, until, even)
         self.free_dt = dt_free
         self.monitor.before_step(self, dt_free)
         try:
@@ -211,13 +211,17 @@ class Simulation:
         }
 
 
-def landing_step(time: float, dt: float, max_dt: float | None = None, until: float | None = None) -> tuple[float, bool]:
+def landing_step(time: float, dt: float, max_dt: float | None = None, until: float | None = None,
+                 even: bool = True) -> tuple[float, bool]:
     """(the step to take, whether it lands on ``until``) for a solver's step ``dt`` at ``time``.
 
     The step is at most ``max_dt``. Towards ``until``: a step that reaches it (to within
-    one part in 1e9 of a step, round-off) lands on it; one that would leave less than a
-    full step takes half of what remains (so the smallest step is half a full one, never
-    a sliver).
+    one part in 1e9 of a step, round-off) lands on it; with ``even``, one that would leave
+    less than a full step takes half of what remains, so the smallest step is half a full
+    one, never a sliver (a pressure solver asked to remove a density error within a sliver
+    of a step would kick the fluid). Without ``even`` the steps are full until the last
+    one, which takes what remains: a run to the time a run of N full steps reached takes
+    the same N steps (the run loop's end time, io/run.py).
     """
     if max_dt is not None and max_dt < dt:
         dt = float(max_dt)
@@ -228,7 +232,7 @@ def landing_step(time: float, dt: float, max_dt: float | None = None, until: flo
         return dt, False
     if remaining <= dt * (1.0 + 1e-9):
         return remaining, True
-    if remaining < 2.0 * dt:
+    if even and remaining < 2.0 * dt:
         return 0.5 * remaining, False
     return dt, False
 

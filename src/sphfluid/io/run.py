@@ -630,14 +630,19 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
                         progress.update(s)
                     return not interrupt.set
 
-                def next_stop() -> float:
-                    # every step is shortened only to land exactly on the next frame time or the end
+                def next_stop() -> tuple[float, bool]:
+                    # steps are shortened only to land exactly on the next frame time (the last two
+                    # before it evenly) or the end time (only the last: the end of a run of N steps,
+                    # written to its scene.toml, is reached again in the same N steps)
                     t = schedule.next_time()
-                    return t if plan.end_time is None or t < plan.end_time else plan.end_time
+                    if plan.end_time is None or t <= plan.end_time:
+                        return t, True
+                    return plan.end_time, False
 
                 try:
                     while not plan.reached(sim):
-                        if after_step(sim, sim.step(until=next_stop())) is False:
+                        stop, even = next_stop()
+                        if after_step(sim, sim.step(until=stop, even=even)) is False:
                             break
                     if interrupt.set and not plan.reached(sim):
                         interrupted_by_flag = True
