@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 
 import sphfluid
+from sphfluid.io.formats import available
 from sphfluid.io.run import run_headless
 from sphfluid.results import RunReadError, read_table
 
-FORMATS = ["npz", "hdf5", "vtk", "ply"]
+FORMATS = [f for f in ("npz", "hdf5", "vtk", "ply") if available(f)]  # the extra `io` has the others
 RATE = 40.0
 END = 0.1
 
