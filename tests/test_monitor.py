@@ -28,7 +28,7 @@ def test_a_runaway_particle_that_cuts_the_time_step_is_named_once(caplog):
         for _ in range(3):
             sim.step()
     (msg,) = warnings_of(caplog, "cuts the time step")
-    assert f"particle {pid} moves at 1e+06 m/s" in msg
+    assert f"particle id {pid} moves at 1e+06 m/s" in msg
     assert sim.last_stats.dt < 1e-7  # the clamp really acted: cfl h / 1e6 m/s
     assert "time_step = " in msg and "cfl_number" in msg
 

@@ -92,7 +92,7 @@ class StepMonitor:
             return  # the speed does not set this step
         self.warned.add("time_step")
         pid, s = _fastest(sim)
-        log.warning("particle %d moves at %.3g m/s and cuts the time step to dt = %.3g s (time_step = %g s, "
+        log.warning("particle id %d moves at %.3g m/s and cuts the time step to dt = %.3g s (time_step = %g s, "
                     "cfl_number = %g) at t = %.4g s, %.3g times the speed of a fall through the domain (%.3g m/s); "
                     "check the scene's initial velocities and forces", pid, s, dt, params.time_step,
                     params.cfl_number, sim.time, s / fall if fall > 0 else math.inf, fall)
@@ -111,7 +111,7 @@ class StepMonitor:
                 name = getattr(solver, "premise_parameter", "expected_max_speed")
                 pid, s = _fastest(sim)
                 self.premise_advice = PREMISE_ADVICE * self.max_speed
-                log.warning("the flow's largest speed, %.3g m/s (particle %d), passed %s = %g m/s at t = %.4g s: "
+                log.warning("the flow's largest speed, %.3g m/s (particle id %d), passed %s = %g m/s at t = %.4g s: "
                             "the %s solver's sound speed is chosen for that speed, so the fluid compresses more "
                             "than planned; set %s = %.3g (%.1f times the largest speed so far)",
                             s, pid, name, limit, sim.time, solver.name, name, self.premise_advice, PREMISE_ADVICE)

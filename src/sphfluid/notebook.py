@@ -32,7 +32,8 @@ class Animation:
     """Rendered frames (``frames``: (h, w, 3) uint8 arrays, ``times``: simulated seconds) and
     their HTML; Jupyter displays it inline."""
 
-    def __init__(self, frames: list[np.ndarray], times: list[float], fps: float, format: str = "jshtml"):  # noqa: A002
+    def __init__(self, frames: list[np.ndarray], times: list[float], fps: float,
+                 format: str = "jshtml"):  # noqa: A002 - the user's word
         if format not in FORMATS:
             raise ValueError(f"format must be one of {', '.join(FORMATS)}, got {format!r}")
         if not frames:
@@ -43,7 +44,8 @@ class Animation:
     @property
     def html(self) -> str:
         if self._html is None:
-            self._html = _jshtml(self.frames, self.fps) if self.format == "jshtml" else _video_tag(self.frames, self.fps)
+            make = _jshtml if self.format == "jshtml" else _video_tag
+            self._html = make(self.frames, self.fps)
         return self._html
 
     def _repr_html_(self) -> str:

@@ -118,8 +118,9 @@ class Simulation:
         ``max_dt`` caps the step; ``until`` makes it land exactly on that time if the step
         the solver chose reaches it (``state.time`` becomes ``until``, not a rounded sum),
         and with ``even`` take half the remaining time if a full step would leave less than
-        a step behind, so no sliver of a step is left (see :func:`landing_step`). The solver's own choice (its CFL step, or
-        muller2003's fixed ``time_step``) is only ever shortened. ``self.free_dt`` is that
+        a step behind, so no sliver of a step is left (see :func:`landing_step`). The
+        solver's own choice (its CFL step, or muller2003's fixed ``time_step``) is only
+        ever shortened. ``self.free_dt`` is that
         choice; a solver with a step ramp is told the unshortened one (``shortened_step``),
         so that landing on a time never throttles the next step.
         """
