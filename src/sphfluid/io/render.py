@@ -47,12 +47,21 @@ def speed_scale(sim) -> float:
     """Speed that maps to the top of the colour map: the free-fall speed over the domain height.
 
     Fixed for the whole run (a per-frame maximum would make the colours flicker);
-    with no gravity, 1.5 x the fastest initial speed, at least 0.1 m/s.
+    with no gravity, 1.5 x the fastest initial speed, at least 0.1 m/s. A run sets
+    ``sim.video_speed_scale`` to the scale of its start and carries it in its checkpoint
+    (io/run.py), so a resumed run colours as the uninterrupted one.
     """
-    g = float(np.linalg.norm(np.asarray(sim.params.gravity, dtype=float)))
-    lower, upper = np.asarray(sim.scene.domain_lower), np.asarray(sim.scene.domain_upper)
-    height = float(upper[1] - lower[1])
-    v = sim.state.v
+    fixed = getattr(sim, "video_speed_scale", None)
+    if fixed:
+        return float(fixed)
+    return speed_scale_for(sim.params.gravity, sim.scene.domain_lower, sim.scene.domain_upper, sim.state.v)
+
+
+def speed_scale_for(gravity, lower, upper, v: np.ndarray) -> float:
+    """:func:`speed_scale` from its ingredients: gravity, the domain, the velocities at the start."""
+    g = float(np.linalg.norm(np.asarray(gravity, dtype=float)))
+    height = float(np.asarray(upper)[1] - np.asarray(lower)[1])
+    v = np.asarray(v, dtype=float)
     v0 = float(np.sqrt(np.einsum("ij,ij->i", v, v)).max()) if v.size else 0.0
     return max(math.sqrt(2.0 * g * height), 1.5 * v0, 0.1)
 
