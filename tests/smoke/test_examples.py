@@ -14,7 +14,7 @@ import pytest
 
 import sphfluid
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = next(p for p in Path(__file__).resolve().parents if (p / "pyproject.toml").exists())
 EXAMPLES = ROOT / "examples"
 # the examples import the sphfluid this test imports (a checkout's src/ or the installed one)
 ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(sphfluid.__file__).parents[1]),
