@@ -15,6 +15,8 @@ A run folder holds::
                           at Ctrl-C and at the end; `sphfluid resume RUN_DIR` continues from it
     run.log               the run's log (INFO and up; appended to by every resume)
     last_good_state.npz   only after an unstable run: the last state the guard accepted
+    probes.csv            only for a scene with [[probe]] entries: the probes' samples (io/sensors.py)
+    gauges.csv            only for a scene with [[gauge]] entries: the water levels
 
 ``summary.json`` is written with status "running" when the run starts and rewritten at
 the end with "completed", "unstable", "interrupted" or "failed", so a folder whose run was
@@ -52,8 +54,10 @@ import numpy as np
 from .. import safenames as _safenames
 from ..guard import UnstableSimulation
 from ..logs import RUN_LOG_FILE, get_logger, run_log
+from ..units import diagnostic_units
 from . import checkpoint as _checkpoint
 from . import formats as _formats
+from . import sensors as _sensors
 
 SCENE_FILE = "scene.toml"
 SUMMARY_FILE = "summary.json"
@@ -227,6 +231,13 @@ class RunFolder:
         self.last_frame_step = sim.state.step
         return index
 
+    def write_series(self, write) -> None:
+        """Let every writer that stores series (the HDF5 file) take them: ``write(h5file)``."""
+        for w in self._writers:
+            add = getattr(w, "add_series", None)
+            if add is not None:
+                add(write)
+
     def close_writers(self, sim, resumable: bool = False) -> None:
         """Finish every writer. ``resumable`` (an interrupted run): writers that can keep
         what a resume continues (``suspend``, e.g. the videos' rendered frames) do so."""
@@ -239,8 +250,10 @@ class RunFolder:
 class FrameSchedule:
     """Frames at a fixed rate in *simulated* time: frame k is due at start + k / rate.
 
-    A frame is written at the first step that lands within half a step of its time; if
-    one step covers several frame times, one frame is written (never duplicates).
+    The run loop lands a step exactly on each frame time (:meth:`next_time`, passed to
+    ``Simulation.step(until=...)``), so frame k is written at t = start + k / rate. If one
+    step covers several frame times (a run resumed from an older checkpoint), one frame
+    is written (never duplicates).
     """
 
     def __init__(self, frame_rate: float, start_time: float = 0.0):
@@ -250,11 +263,15 @@ class FrameSchedule:
         self.start = float(start_time)
         self.next_k = 1
 
+    def next_time(self) -> float:
+        """The simulated time of the next frame."""
+        return self.start + self.next_k / self.rate
+
     def due(self, time: float, dt: float) -> bool:
-        return time + 0.5 * dt >= self.start + self.next_k / self.rate
+        return time + 1e-9 * dt >= self.next_time()
 
     def advance(self, time: float, dt: float) -> None:
-        self.next_k = max(self.next_k + 1, math.floor((time + 0.5 * dt - self.start) * self.rate) + 1)
+        self.next_k = max(self.next_k + 1, math.floor((time + 1e-9 * dt - self.start) * self.rate) + 1)
 
 
 @dataclass
@@ -279,10 +296,11 @@ class RunPlan:
     start_time: float = 0.0
     started_at: str = ""
     resumes: int = 0
-    wall_time_before: float = 0.0  # wall seconds of the earlier sessions of this run
+    wall_time_before: float = 0.0  # wall seconds of the earlier invocations of this run (before resumes)
     start_wall: float = 0.0  # sim.wall_time (stepping seconds) when the run started
     checkpoint_every: int | None = None
     checkpoint_seconds: float | None = DEFAULT_CHECKPOINT_SECONDS
+    speed_scale: float | None = None  # the colour scale of the rendered outputs, fixed for the run
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -293,10 +311,11 @@ class RunPlan:
         return cls(**{k: v for k, v in d.items() if k in known})
 
     def reached(self, sim) -> bool:
-        """Whether the target is met (the same test ``Simulation.run`` stops on)."""
+        """Whether the target is met (the same test ``Simulation.run`` stops on: the last step
+        lands exactly on the end time)."""
         if self.end_step is not None:
             return sim.step_count >= self.end_step
-        return sim.time + 0.5 * sim.solver.time_step(sim.state, sim.params) > self.end_time
+        return not sim.time < self.end_time
 
 
 class _InterruptFlag:
@@ -349,16 +368,18 @@ class _StepWatch:
 
     def observe(self, sim, stats) -> None:
         limit = sim.params.time_step
-        if stats.dt < limit * (1.0 - 1e-12):
+        # the step the solver chose; a step shortened to land on a frame time is no clamp
+        dt = sim.free_dt if getattr(sim, "free_dt", None) is not None else stats.dt
+        if dt < limit * (1.0 - 1e-12):
             if not self.dt_clamped:
                 # for the adaptive solvers time_step is only the upper bound: a shorter step is the
                 # design (the CFL limit, the start's ramp), worth a line in run.log, not a warning
                 log.log(logging.INFO if sim.solver.adaptive_step else logging.WARNING,
                         "time step clamped: dt = %.4g s < time_step = %.4g s by the solver's stability "
                         "limits (CFL, viscosity) at t = %.4g s (step %d); run.log counts further clamps",
-                        stats.dt, limit, sim.time, sim.step_count)
+                        dt, limit, sim.time, sim.step_count)
             self.dt_clamped += 1
-            self.min_dt = min(self.min_dt, stats.dt)
+            self.min_dt = min(self.min_dt, dt)
         clamped = int(stats.extra.get("clamped", 0) or 0)
         if clamped:
             if not self.wall_clamped_steps:
@@ -373,7 +394,7 @@ class _StepWatch:
 
     def report(self) -> None:
         if self.dt_clamped:
-            log.info("time step clamped in %d step(s) of this session, smallest dt = %.4g s",
+            log.info("time step clamped in %d step(s) since this process started, smallest dt = %.4g s",
                      self.dt_clamped, self.min_dt)
         if self.wall_clamped_steps:
             log.info("wall clamp acted in %d step(s) on %d particle(s) in all",
@@ -544,6 +565,7 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
             "resumes": plan.resumes,
             "checkpoint": CHECKPOINT_FILE if (folder.path / CHECKPOINT_FILE).exists() else None,
             "diagnostics": sim.diagnostics(),
+            "units": diagnostic_units(sim.dim),  # of the diagnostics; 2D extensive ones per metre of depth
         }
         if message:
             d["message"] = message
@@ -593,19 +615,33 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
             from .. import parallel  # noqa: PLC0415
 
             if saved.get("threads") != parallel.threads():
-                log.info("the checkpoint was written with %s threads, this session uses %d (results do not "
+                log.info("the checkpoint was written with %s threads, this process uses %d (results do not "
                          "depend on it)", saved.get("threads"), parallel.threads())
         folder.write_summary(summary(RUNNING))
         interrupted_by_flag = False
+        sensors = None
         try:
             with _InterruptFlag() as interrupt:
+                if plan.speed_scale is None:  # a new run (or a checkpoint from before it was kept)
+                    from .render import speed_scale  # noqa: PLC0415
+
+                    plan.speed_scale = speed_scale(sim)
+                # the rendered outputs colour by this scale, the same after a resume (io/render.py)
+                sim.video_speed_scale = plan.speed_scale
                 folder.open_writers(sim, plan.formats)
+                # probes.csv / gauges.csv: a resume drops the rows after its checkpoint's step
+                sensors = _sensors.RunSensors.for_run(sim, folder.path,
+                                                      None if resumed_from is None else sim.step_count)
                 if resumed_from is None:
+                    if sensors is not None:
+                        sensors.sample(sim, None)
                     folder.write_frame(sim)
                     checkpoint(RUNNING)  # a run killed from here on can always be resumed
 
                 def after_step(s, stats):
                     watch.observe(s, stats)
+                    if sensors is not None:  # before a checkpoint of this step: its rows precede it
+                        sensors.sample(s, s.time - stats.dt)
                     if schedule.due(s.time, stats.dt):
                         folder.write_frame(s)
                         schedule.advance(s.time, stats.dt)
@@ -615,12 +651,20 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
                         progress.update(s)
                     return not interrupt.set
 
+                def next_stop() -> tuple[float, bool]:
+                    # steps are shortened only to land exactly on the next frame time (the last two
+                    # before it evenly) or the end time (only the last: the end of a run of N steps,
+                    # written to its scene.toml, is reached again in the same N steps)
+                    t = schedule.next_time()
+                    if plan.end_time is None or t <= plan.end_time:
+                        return t, True
+                    return plan.end_time, False
+
                 try:
-                    if not plan.reached(sim):
-                        if plan.end_step is not None:
-                            sim.run(steps=plan.end_step - sim.step_count, callback=after_step)
-                        else:
-                            sim.run(until=plan.end_time, callback=after_step)
+                    while not plan.reached(sim):
+                        stop, even = next_stop()
+                        if after_step(sim, sim.step(until=stop, even=even)) is False:
+                            break
                     if interrupt.set and not plan.reached(sim):
                         interrupted_by_flag = True
                         status = INTERRUPTED
@@ -655,8 +699,12 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
         finally:
             if progress is not None:
                 progress.close()
+            if sensors is not None:
+                sensors.close()
+                folder.write_series(sensors.write_hdf5)
             folder.close_writers(sim, resumable=status == INTERRUPTED)
         watch.report()
+        sim.monitor.report(sim)
         final = summary(status, message)
         folder.write_summary(final)
         log.info("%s: %d steps to t = %.6g s, %d frames, %.3g s wall%s", status, final["steps"], sim.time,

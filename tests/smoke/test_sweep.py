@@ -300,6 +300,6 @@ def test_contradictory_sweep_files_are_errors(tmp_path, body, key, words):
 
 
 def test_the_example_solver_sweep_loads():
-    root = Path(__file__).resolve().parents[1]
+    root = next(p for p in Path(__file__).resolve().parents if (p / "pyproject.toml").exists())
     sw = S.load(root / "examples" / "sweeps" / "solvers.toml")
     assert sw.solvers == ["dfsph", "wcsph", "pcisph"] and len(sw.cases) == 3

@@ -13,7 +13,7 @@ from sphfluid import scenes
 from sphfluid.cli import main
 from sphfluid.scenes import scene as S
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = next(p for p in Path(__file__).resolve().parents if (p / "pyproject.toml").exists())
 
 
 @pytest.mark.parametrize("dim", [2, 3])

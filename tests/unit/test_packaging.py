@@ -9,7 +9,7 @@ from pathlib import Path
 import sphfluid
 from sphfluid.cli import main
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = next(p for p in Path(__file__).resolve().parents if (p / "pyproject.toml").exists())
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 
 
