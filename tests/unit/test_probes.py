@@ -151,6 +151,17 @@ def tank():
     return sim, H
 
 
+def _mean_pressure(sim, points, steps=20):
+    """The probe's pressure averaged over ``steps`` further steps. DFSPH's pressure at rest varies from
+    step to step (its solve stops at the density tolerance: measured 1614-2046 Pa at the floor of this
+    tank over three consecutive steps), so a single step is no hydrostatic reading; the mean is."""
+    total = np.zeros(len(points))
+    for _ in range(steps):
+        sim.step()
+        total += sim.probe(points, "pressure")
+    return total / steps
+
+
 def test_hydrostatic_pressure_reads_rho_g_depth(tank):
     """p(d) = rho0 g d within rho0 g dx: the free surface's height is resolved to about one particle
     spacing (the top layer settles 0.15-0.3 dx below H; validate.case_hydrostatic's docstring)."""
@@ -159,7 +170,7 @@ def test_hydrostatic_pressure_reads_rho_g_depth(tank):
     h = sim.params.support_radius
     y = np.linspace(h, H - h, 12)
     pts = np.stack([np.full_like(y, 0.1), y], axis=1)
-    p = sim.probe(pts, "pressure")
+    p = _mean_pressure(sim, pts)
     np.testing.assert_allclose(p, RHO0 * G * (H - y), rtol=0, atol=RHO0 * G * dx)
 
 
@@ -176,7 +187,7 @@ def test_wall_sensor_under_still_water(tank):
     assert np.all(np.abs(c - 0.5) < 0.1) and np.all(c > 2 * probes.VALID_FRACTION)
     side = np.array([[0.0, 0.1], [0.2, 0.05]])
     assert np.all(probes.fluid_fraction(sim, side) > 2 * probes.VALID_FRACTION)
-    p = sim.probe(floor, "pressure")
+    p = _mean_pressure(sim, floor)
     assert np.all(p > RHO0 * G * (H - h - dx)) and np.all(p < RHO0 * G * (H + dx))
     assert np.all(np.isnan(sim.probe([[0.0, 0.35]], "pressure")))  # the dry part of the wall
 
