@@ -99,10 +99,10 @@ def test_run_interrupted_then_resumed_ends_where_an_uninterrupted_run_does(capsy
     assert rc == 0, err
     real_step = sphfluid.Simulation.step
 
-    def step(self):  # Ctrl-C during step 26: the run stops after it, on a consistent state
+    def step(self, *args, **kwargs):  # Ctrl-C during step 26: the run stops after it, on a consistent state
         if self.step_count == 25:
             os.kill(os.getpid(), signal.SIGINT)
-        return real_step(self)
+        return real_step(self, *args, **kwargs)
 
     monkeypatch.setattr(sphfluid.Simulation, "step", step)
     rc, _, _ = run_cli(capsys, "run", *RUN, "--out", tmp_path / "stopped")
