@@ -4,13 +4,13 @@
 
 Runs the library's 2D dam break (a 0.4 m x 0.8 m water column in a 1.6 m tank, DFSPH) for
 1 s at a 1 cm spacing (3200 particles, a few seconds on two cores), writing a
-run folder. The pressure 5 cm above the floor on the right wall is sampled at every frame
-time: the surge reaches the wall at about 0.4 s, and the impact shows as the peak of the
+run folder. The pressure 5 cm above the floor on the right wall is sampled at every step:
+the surge reaches the wall at about 0.4 s, and the impact shows as the peak of the
 time series. The plot goes to DIR/dam_break_probe.png, the series to DIR/probe.csv.
 
-The pressure is sampled here with a few lines of NumPy (a kernel-weighted average of the
-particle pressures around the point); sphfluid's own probes (``Simulation.probe``) do the
-same inside the run loop where available.
+The probe is a ``[[probe]]`` entry added to the scene, so ``sphfluid run`` samples it at
+every step into the run folder's probes.csv, which ``load_run`` reads back; the same value is
+available at any moment from ``Simulation.probe(points, "pressure")``.
 """
 
 from __future__ import annotations
@@ -23,15 +23,7 @@ import numpy as np
 import sphfluid
 from sphfluid.io.run import run_headless
 
-PROBE = np.array([1.58, 0.05])  # m: on the right wall (x = 1.6 m), 5 cm above the floor
-
-
-def sample_pressure(x: np.ndarray, p: np.ndarray, point: np.ndarray, h: float) -> float:
-    """Kernel-weighted (Shepard) average of the particle pressures within h of ``point`` (Pa);
-    NaN where no particle is that close (the fluid has not arrived)."""
-    r2 = np.sum((x - point) ** 2, axis=1)
-    w = np.clip(1.0 - r2 / (h * h), 0.0, None) ** 3  # poly6 shape: weights need no normalisation here
-    return float(np.sum(w * p) / np.sum(w)) if np.any(w > 0) else float("nan")
+PROBE = np.array([1.6, 0.05])  # m: on the right wall (x = 1.6 m), 5 cm above the floor
 
 
 def main(argv=None) -> Path:
@@ -47,22 +39,21 @@ def main(argv=None) -> Path:
 
         shutil.rmtree(run_dir)
 
-    sim = sphfluid.Simulation.from_scene("dam-break", dim=2, particle_spacing=0.01)
+    table = sphfluid.scenes.load("dam-break", 2).to_dict()
+    table["probe"] = [{"name": "wall", "point": PROBE.tolist(), "quantity": "pressure"}]
+    scene = sphfluid.scenes.from_dict(table, source="dam_break_probe.py")  # validated like a scene file
+    sim = sphfluid.Simulation.from_scene(scene, particle_spacing=0.01)
     result = run_headless(sim, run_dir, end_time=args.time, frame_rate=50.0)
     print(f"{result.status}: {result.steps} steps, {result.frames} frames in {result.wall_time:.1f} s -> {run_dir}")
 
     run = sphfluid.load_run(run_dir)
-    h = run.scene.parameters.get("support_radius") or 2.0 * run.scene.parameters["particle_spacing"]
-    times, pressure = [], []
-    for frame in run.frames:  # read one file at a time
-        times.append(frame.time)
-        pressure.append(sample_pressure(frame.positions, frame.pressure, PROBE, h))
-    times, pressure = np.array(times), np.array(pressure)
+    times, pressure = run.probes["time_s"], run.probes["wall_pressure_Pa"]  # every step, raw
     np.savetxt(out / "probe.csv", np.column_stack([times, pressure]), delimiter=",",
                header="time_s,probe_pressure_Pa", comments="")
     hit = times[np.nanargmax(pressure)] if np.any(np.isfinite(pressure)) else float("nan")
     print(f"probe at x = {PROBE[0]} m, y = {PROBE[1]} m: peak {np.nanmax(pressure):.0f} Pa at t = {hit:.2f} s "
-          f"(units: {run.frames[0].units['p']})")
+          f"({len(times)} samples; the last frame's pressure is in {run.frames[-1].units['p']})")
+    print(f"the same point now, from the simulation: {sim.probe(PROBE, 'pressure')[0]:.0f} Pa")
 
     import matplotlib
 

@@ -38,9 +38,11 @@ def test_dam_break_probe(tmp_path):
         rows = list(csv.DictReader(fh))
     t = np.array([float(r["time_s"]) for r in rows])
     p = np.array([float(r["probe_pressure_Pa"]) for r in rows])
-    np.testing.assert_allclose(t, np.arange(len(t)) / 50.0, atol=1e-12)  # one sample per frame, at k / 50 s
+    # the scene's [[probe]] sampled at every step, from t = 0 to the end time exactly
+    assert t[0] == 0.0 and np.all(np.diff(t) > 0) and t[-1] == pytest.approx(0.6, abs=1e-12) and len(t) > 100
     # Martin & Moyce 1952 (a = 0.4 m): the front is at x = 3.2 a = 1.28 m at t = 0.25 s, short of the
-    # probe at 1.58 m; by 0.5 s it has reached the wall and loads it (tens of kPa is rho v^2 at ~4 m/s)
+    # probe on the wall at 1.6 m; by 0.5 s it has reached the wall and loads it (tens of kPa is rho v^2
+    # at ~4 m/s)
     assert np.all(np.isnan(p[t <= 0.25]))
     assert np.all(np.isfinite(p[t >= 0.5])) and np.nanmax(p) > 1000.0
 
