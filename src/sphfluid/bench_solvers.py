@@ -104,7 +104,9 @@ def benchmark_dfsph(span: float = 1.0, spacing: float = 0.025, **parameters) -> 
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="sphfluid-bench-solvers", description="Throughput of the boundary-particle solvers on the 3D dam-break benchmark scene.")
+    ap = argparse.ArgumentParser(prog="sphfluid-bench-solvers",
+                                 description="Throughput of the boundary-particle solvers on the 3D dam-break "
+                                             "benchmark scene.")
     ap.add_argument("--solver", action="append", help="solver(s) to time (default: dfsph)")
     ap.add_argument("--span", type=float, default=1.0, help="simulated seconds to time (default 1.0)")
     ap.add_argument("--spacing", type=float, default=0.025, help="particle spacing in m (default 0.025)")

@@ -645,7 +645,8 @@ def plot_metrics(table, sweep: Sweep, path: Path) -> Path:
 
     params = [p for p in sweep.swept if table[p].nunique() > 1] or list(sweep.swept)
     metrics = list(sweep.metrics)
-    fig, axes = plt.subplots(len(metrics), len(params), figsize=(4.2 * len(params), 2.6 * len(metrics) + 0.6),
+    width = max(4.2 * len(params), 6.5)  # one swept axis: wide enough for the title
+    fig, axes = plt.subplots(len(metrics), len(params), figsize=(width, 2.6 * len(metrics) + 0.6),
                              squeeze=False, constrained_layout=True)
     stable = table["stable"].fillna(False).astype(bool).to_numpy() if "stable" in table else \
         np.ones(len(table), bool)

@@ -370,7 +370,8 @@ def case_hydrostatic(solver="dfsph", out=Path("."), resolution=40, **kw) -> Case
                             abs(p_bottom / p_ref_bottom - 1.0), 0.02, "acceptance target"))
     res.checks.append(Check("pressure profile: layer means vs weight above, not the top/bottom 2 layers",
                             float(np.max(np.abs(rel[keep]))), 0.05, "acceptance target"))
-    res.checks.append(Check("max speed over the last 0.2 s / sqrt(g H)", vmax / math.sqrt(G * H), 0.01, "acceptance target"))
+    res.checks.append(Check("max speed over the last 0.2 s / sqrt(g H)", vmax / math.sqrt(G * H), 0.01,
+                            "acceptance target"))
     geometric = pm / (rho0 * G * (H - yc)) - 1.0
     worst = int(np.flatnonzero(keep)[np.argmax(np.abs(rel[keep]))])
     res.notes.append(f"{sim.state.n} particles (H/dx = {resolution}); H = M/(rho0 W) = {H:.4f} m, top particle "
