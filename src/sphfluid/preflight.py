@@ -28,8 +28,8 @@ tests/test_preflight.py):
 * a transient of :data:`SAMPLING_COPIES` position arrays while the lattice is made.
 
 Available memory: psutil's ``available`` if installed, else ``MemAvailable`` from
-/proc/meminfo, lowered to the cgroup's limit minus its usage where one is set (cgroup v2
-``memory.max``, v1 ``memory.limit_in_bytes``). A run is refused when its estimate
+/proc/meminfo, lowered to the limit minus the usage of this process's cgroup (or a parent)
+where one is set (cgroup v2 ``memory.max``, v1 ``memory.limit_in_bytes``). A run is refused when its estimate
 exceeds :data:`USABLE_FRACTION` of that.
 """
 
@@ -186,23 +186,55 @@ def _meminfo_available(path: str = "/proc/meminfo") -> int | None:
     return None
 
 
-def _cgroup_room(root: str = "/sys/fs/cgroup") -> int | None:
-    """The cgroup's memory limit minus its usage, or None where no limit is set."""
+def _cgroup_room(root: str = "/sys/fs/cgroup", proc: str = "/proc/self/cgroup") -> int | None:
+    """The tightest memory limit minus usage of this process's cgroup and its parents, or None.
+
+    cgroup v2 (``0::/path`` in /proc/self/cgroup): ``memory.max`` and ``memory.current`` in
+    ``root/path`` and each folder above it; v1 (``N:memory:/path``): ``memory.limit_in_bytes``
+    and ``memory.usage_in_bytes`` under ``root/memory/path``. Inside a container the path may
+    not exist under the mount; then the mount's own files count.
+    """
     base = Path(root)
-    for limit_file, usage_file in (("memory.max", "memory.current"),
-                                   ("memory/memory.limit_in_bytes", "memory/memory.usage_in_bytes")):
-        try:
-            text = (base / limit_file).read_text().strip()
-        except OSError:
+    places: list[tuple[Path, str, str]] = []
+    try:
+        lines = Path(proc).read_text().splitlines()
+    except OSError:
+        lines = []
+    for line in lines:
+        parts = line.split(":", 2)
+        if len(parts) != 3:
             continue
-        if text == "max" or not text.isdigit() or int(text) >= 1 << 60:
-            return None
-        try:
-            usage = int((base / usage_file).read_text().strip())
-        except (OSError, ValueError):
-            usage = 0
-        return max(int(text) - usage, 0)
-    return None
+        controllers, rel = parts[1].split(","), parts[2].lstrip("/")
+        if parts[0] == "0" and parts[1] == "":
+            places.append((base / rel, "memory.max", "memory.current"))
+        elif "memory" in controllers:
+            places.append((base / "memory" / rel, "memory.limit_in_bytes", "memory.usage_in_bytes"))
+    places += [(base, "memory.max", "memory.current"),
+               (base / "memory", "memory.limit_in_bytes", "memory.usage_in_bytes")]
+    rooms = []
+    for folder, limit_file, usage_file in places:
+        while True:
+            room = _room(folder / limit_file, folder / usage_file)
+            if room is not None:
+                rooms.append(room)
+            if folder == base or folder == base / "memory" or base not in folder.parents:
+                break
+            folder = folder.parent
+    return min(rooms) if rooms else None
+
+
+def _room(limit_file: Path, usage_file: Path) -> int | None:
+    try:
+        text = limit_file.read_text().strip()
+    except OSError:
+        return None
+    if not text.isdigit() or int(text) >= 1 << 60:  # "max", or v1's "no limit" (2^63 rounded to pages)
+        return None
+    try:
+        usage = int(usage_file.read_text().strip())
+    except (OSError, ValueError):
+        usage = 0
+    return max(int(text) - usage, 0)
 
 
 # --- the estimate ---------------------------------------------------------------------------

@@ -165,11 +165,31 @@ def test_estimate_is_a_small_dataclass_of_plain_values():
 
 
 def test_cgroup_limit_lowers_the_available_memory(tmp_path):
+    none = str(tmp_path / "no-proc-file")
     (tmp_path / "memory.max").write_text("1000000\n")
     (tmp_path / "memory.current").write_text("400000\n")
-    assert preflight._cgroup_room(str(tmp_path)) == 600000
+    assert preflight._cgroup_room(str(tmp_path), none) == 600000
     (tmp_path / "memory.max").write_text("max\n")
-    assert preflight._cgroup_room(str(tmp_path)) is None
+    assert preflight._cgroup_room(str(tmp_path), none) is None
+
+
+def test_the_process_own_cgroup_and_its_parents_count(tmp_path):
+    # v2: the limit sits on a parent of the process's cgroup; v1: on the memory controller's path
+    job = tmp_path / "user.slice" / "job"
+    job.mkdir(parents=True)
+    (tmp_path / "user.slice" / "memory.max").write_text("5000000\n")
+    (tmp_path / "user.slice" / "memory.current").write_text("1000000\n")
+    (job / "memory.max").write_text("max\n")
+    proc = tmp_path / "cgroup"
+    proc.write_text("0::/user.slice/job\n")
+    assert preflight._cgroup_room(str(tmp_path), str(proc)) == 4000000
+    v1 = tmp_path / "memory" / "api" / "box"
+    v1.mkdir(parents=True)
+    (v1 / "memory.limit_in_bytes").write_text("3000000\n")
+    (v1 / "memory.usage_in_bytes").write_text("500000\n")
+    (tmp_path / "memory" / "memory.limit_in_bytes").write_text("9223372036854771712\n")  # v1: no limit
+    proc.write_text("4:memory:/api/box\n0::/user.slice/job\n")
+    assert preflight._cgroup_room(str(tmp_path), str(proc)) == 2500000  # the tighter of the two
 
 
 def _held_arrays(obj, seen=None, path="", out=None, depth=0):
