@@ -74,7 +74,7 @@ OUTPUT_KEYS = {"frame_rate", "formats"}
 
 #: what each top-level key is (the comments of a printed template)
 TOP_KEY_DOCS = {
-    "name": "names the run folder (runs/NAME-2d-...): letters, digits, - _ . (at most 64)",
+    "name": "names the run folder runs/NAME-<dim>d-<time>: letters, digits, - _ . (at most 64)",
     "description": "free text, shown by `sphfluid scenes`",
     "dimension": "2 or 3",
     "solver": "muller2003, wcsph, pcisph or dfsph (the default)",
