@@ -1,12 +1,12 @@
 """The ``sphfluid`` command line: argument parsing, the progress bar and exit codes.
 
-    sphfluid run SCENE_OR_FILE [--dim 2|3] [--solver NAME] [--time T | --steps N]
+    sphfluid run SCENE_OR_FILE [--dim 2|3] [--solver NAME] [--time T | --steps N] [--dry-run]
                  [--set key=value]... [--out DIR] [--frame-rate F] [--format NAME]...
                  [--checkpoint-every N] [--checkpoint-seconds S] [--log-level LEVEL]
                  [--no-progress] [--quiet]
     sphfluid resume RUN_DIR [--checkpoint-every N] [--checkpoint-seconds S] [--log-level LEVEL]
                  [--no-progress] [--quiet]
-    sphfluid scenes
+    sphfluid scenes [--show NAME [--dim 2|3]]
     sphfluid params [--solver NAME] [--markdown]
     sphfluid bench [--quick] [--json FILE] [--dim 2|3] [--sizes N ...]
     sphfluid view [SCENE] [--dim 2|3] [--set key=value]... [--benchmark-frames N]
@@ -40,6 +40,7 @@ from pathlib import Path
 from . import __version__
 from . import logs as _logs
 from . import params as _params
+from . import preflight as _preflight
 from . import scenes as _scenes
 from . import solvers as _solvers
 from .io import checkpoint as _checkpoint
@@ -129,8 +130,16 @@ def _particle_count(text: str) -> int:
     return value
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the command line's error form: one line ``sphfluid: error: ...``, exit 2."""
+
+    def error(self, message: str):
+        command = self.prog.split(" ", 1)[1] if " " in self.prog else "(arguments)"
+        self.exit(EXIT_BAD_INPUT, f"sphfluid: error: {command}: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="sphfluid", description="Smoothed Particle Hydrodynamics fluids in 2D and 3D.",
         epilog="Exit codes: 0 done, 1 an output could not be written, 2 bad input, 3 unstable run (the guard "
                "stopped it), 130 interrupted (a checkpoint was written: `sphfluid resume RUN_DIR` continues).")
@@ -160,6 +169,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help=f"frame format, repeatable ({', '.join(_formats.names())}; default: the scene's "
                           "[output] formats)")
     _add_checkpoint_and_log_arguments(run, defaults=True)
+    run.add_argument("--dry-run", action="store_true",
+                     help="print the pre-flight estimate (particles, memory, disk per frame, steps) and exit "
+                          "without running")
     run.add_argument("--no-progress", action="store_true", help="no progress bar (it is off anyway when "
                                                                 "stderr is not a terminal)")
     run.add_argument("--quiet", "-q", action="store_true",
@@ -176,7 +188,12 @@ def build_parser() -> argparse.ArgumentParser:
     resume.add_argument("--quiet", "-q", action="store_true", help="print only the run folder's path (and errors)")
     resume.set_defaults(func=cmd_resume)
 
-    scenes = sub.add_parser("scenes", help="list the built-in scenes")
+    scenes = sub.add_parser("scenes", help="list the built-in scenes, or print one as a commented template",
+                            description="List the built-in scenes; --show NAME prints one as a complete, "
+                                        "commented TOML scene file to copy and edit.")
+    scenes.add_argument("--show", metavar="NAME", default=None,
+                        help="print this built-in scene as a commented TOML template")
+    scenes.add_argument("--dim", type=int, choices=(2, 3), default=2, help="with --show: 2D or 3D (default 2)")
     scenes.set_defaults(func=cmd_scenes)
 
     params = sub.add_parser("params", help="list every parameter: name, symbol, unit, default, range, meaning")
@@ -201,7 +218,7 @@ def build_parser() -> argparse.ArgumentParser:
                             "(default 3, 1 with --quick)")
     bench.add_argument("--solvers", nargs="+", metavar="NAME", default=None,
                        help="instead: particle-simulated-seconds per wall second of these solvers on the 3D "
-                            "dam break of issue 5 (4 x 1.5 x 3 m tank, 1 m cube, dx 0.025 m; see docs/solvers.md)")
+                            "benchmark dam break (4 x 1.5 x 3 m tank, 1 m cube, dx 0.025 m; see docs/solvers.md)")
     bench.add_argument("--span", type=_positive_float, default=1.0, metavar="T",
                        help="with --solvers: simulated seconds to time (default 1.0)")
     bench.set_defaults(func=cmd_bench)
@@ -361,19 +378,36 @@ def _build_simulation(args):
     for name in formats or []:
         if name not in _formats.names():
             raise CliError("--format", name, f"unknown format; choose from {', '.join(_formats.names())}")
+    end_time = None if args.steps is not None else (args.time if args.time is not None else scene.end_time)
+    estimate = _preflight.estimate(scene, params, formats=formats, end_time=end_time, steps=args.steps,
+                                   frame_rate=args.frame_rate, solver=solver)
+    if getattr(args, "dry_run", False):
+        return None, formats, estimate
     try:
+        estimate.check(scene.source)
         sim = Simulation(scene, params, solver)
+    except _preflight.PreflightError as exc:
+        raise CliError(exc.source, exc.key, exc.reason) from None
     except MemoryError:
         raise CliError(scene.source, "particle_spacing",
                        f"particle_spacing = {params.particle_spacing:g} m makes too many particles for memory") from None
     except ValueError as exc:  # no particles at this spacing, or a grid too large
         key = "particle_spacing" if "spacing" in str(exc) else "(scene)"
         raise CliError(scene.source, key, str(exc)) from None
-    return sim, formats
+    return sim, formats, estimate
 
 
 def cmd_run(args) -> int:
-    sim, formats = _build_simulation(args)
+    sim, formats, estimate = _build_simulation(args)
+    if sim is None:  # --dry-run: the estimate, nothing built or written
+        print(f"sphfluid run --dry-run: {args.scene} ({estimate.dim}D, {estimate.solver})")
+        for line in estimate.lines():
+            print(f"  {line}")
+        for warning in estimate.clip_warnings:
+            print(f"  note: {warning}")
+        if estimate.available_bytes is not None:
+            print(f"  memory check: {'fits' if estimate.fits else 'does NOT fit (the run would be refused)'}")
+        return EXIT_OK
     out = Path(args.out) if args.out else _run.default_run_dir(sim.scene.name, sim.dim)
     try:
         folder = _run.RunFolder.create(out)
@@ -386,6 +420,7 @@ def cmd_run(args) -> int:
                 else f"dt = {sim.params.time_step:g} s")
         print(f"sphfluid run: {sim.scene.name} ({sim.dim}D, {sim.solver_name}), {sim.state.n} particles, "
               f"{step}, {until} -> {folder.path}", flush=True)
+        print("  pre-flight: " + "; ".join(estimate.lines()[1:]), flush=True)
     bar = ProgressBar(sim, end_time, args.steps, enabled=not (args.no_progress or args.quiet))
     checkpoints = dict(checkpoint_every=getattr(args, "checkpoint_every", None),
                        checkpoint_seconds=getattr(args, "checkpoint_seconds", _run.DEFAULT_CHECKPOINT_SECONDS))
@@ -404,6 +439,13 @@ def cmd_resume(args) -> int:
         raise CliError(str(exc.path), "checkpoint", exc.reason) from None
     except (OSError, MemoryError) as exc:
         raise CliError(str(path), "checkpoint", f"cannot be read: {exc}") from None
+    except SceneError:
+        raise
+    except _preflight.PreflightError as exc:  # the run does not fit in this machine's memory
+        raise CliError(exc.source, exc.key, exc.reason) from None
+    except (KeyError, TypeError, ValueError, IndexError) as exc:  # a record that read() let through
+        raise CliError(str(path / _checkpoint.CHECKPOINT_FILE), "checkpoint",
+                       f"does not fit this sphfluid ({type(exc).__name__}: {' '.join(str(exc).split())})") from None
     sim, plan = resumption.sim, resumption.plan
     summary_status = _run._summary_status(resumption.folder)
     if summary_status == _run.UNSTABLE:
@@ -445,6 +487,13 @@ def _finish(args, folder: Path, execute) -> int:
 # --- listings --------------------------------------------------------------------------
 
 def cmd_scenes(args) -> int:
+    if getattr(args, "show", None) is not None:
+        from .scenes.template import scene_template  # noqa: PLC0415
+
+        if args.show not in _scenes.names():
+            raise CliError("--show", args.show, f"not a built-in scene; choose from {', '.join(_scenes.names())}")
+        print(scene_template(_scenes.load(args.show, args.dim)), end="")
+        return EXIT_OK
     rows = []
     for name, description in _scenes.describe():
         dims = [f"{d}D" for d in (2, 3) if _scenes.builtin_path(name, d).exists()]

@@ -160,9 +160,9 @@ def test_view_without_a_display_exits_with_a_message_not_a_traceback(tmp_path):
     proc = subprocess.run([sys.executable, "-c", "import sys; from sphfluid.cli import main; "
                            "sys.exit(main(['view', 'dam-break', '--exit-after-frames', '1']))"],
                           capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path)
-    assert proc.returncode in (1, 2), proc.stderr  # no window (1), or the viewer not installed (2)
+    assert proc.returncode == 2, proc.stderr  # no display, or the viewer not installed: both bad input
     assert "Traceback" not in proc.stderr
-    assert "sphfluid view: " in proc.stderr
+    assert proc.stderr.startswith("sphfluid: error: view: ") and proc.stderr.count("\n") == 1
 
 
 # --- sweep --------------------------------------------------------------------------------------------------
