@@ -392,7 +392,10 @@ def test_free_fall_follows_symplectic_euler_exactly(dim):
 
 
 def one_particle(dim, point, velocity, obstacles=(), restitution=0.5, dt=2e-3):
-    sim = make_sim(dim, domain=((0.0,) * dim, (1.0,) * dim), fluids=single_particles([point]),
+    """One particle at ``point`` with ``velocity``. It is sampled at a site clear of the walls and of
+    these tests' obstacles (the sampler drops sites closer than dx/2 to a surface) and then moved."""
+    clear = (0.1, 0.9, 0.1)[:dim]
+    sim = make_sim(dim, domain=((0.0,) * dim, (1.0,) * dim), fluids=single_particles([clear]),
                    obstacles=obstacles, particle_spacing=0.02, gravity=[0.0] * dim, restitution=restitution,
                    time_step=dt, reorder_interval=0)
     assert sim.state.n == 1

@@ -116,4 +116,5 @@ def test_dam_break_case_quick(tmp_path):
 
 def test_main_rejects_unknown_case(capsys):
     assert V.main(["no-such-case"]) == 2
-    assert "unknown case" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.startswith("sphfluid: error: ") and "unknown validation case" in err and "dam-break" in err
