@@ -9,8 +9,14 @@ negative, so the wrap-around code is not generated. The pair loops therefore
 * read 2D arrays through flat views (``a.reshape(a.size)``, C-contiguous arrays only) at
   ``U(dim) * j + U(c)``: a 2D index tuple mixing unsigned and signed integers is converted
   back to signed;
-* take the dimension as a compile-time constant, the number of axes of a tag array
-  (:data:`DIM_TAGS`, as ``NeighborGrid.dim_tag``), so that ``U(dim) * j`` is a shift-add.
+* take the dimension from a tag array (:func:`tag_for`), each kernel in the same words,
+  ``dim = dim_tag.ndim if dim_tag.ndim > 1 else dim_tag.shape[0]``. A tag of :data:`DIM_TAGS`
+  has ``dim`` axes, so the first branch holds and ``dim`` is a constant when Numba compiles:
+  ``U(dim) * j`` becomes a shift-add, the ``dim == 3`` tests go, and the kernel is compiled
+  once for 2D and once for 3D. A tag of :data:`RUN_TIME_DIM_TAGS` has one axis, ``dim`` long:
+  the dimension is read at run time and one compiled version serves both (the caller picks,
+  where a kernel measured faster so; docs/architecture.md). The expression is written out,
+  not an inlined helper: a helper cost ~0.17 s of cold start.
 
 Measured: DFSPH's sweeps in about 0.55-0.65 of the time, the neighbour lists in 0.8 (the
 decisions table of docs/developer/performance.md).
@@ -41,5 +47,15 @@ import numpy as np
 #: the index type of the hot pair loops (module docstring)
 U = np.uint64
 
-#: the ``dim_tag`` of each dimension: an array whose number of axes is the dimension
+#: the compile-time ``dim_tag`` of each dimension: an array whose number of axes is the dimension,
+#: which Numba knows when it compiles (a kernel is compiled apart for each)
 DIM_TAGS = {2: np.zeros((1, 1)), 3: np.zeros((1, 1, 1))}
+#: the run-time ``dim_tag`` of each dimension: one axis, as long as the dimension (one compiled
+#: version of a kernel serves both)
+RUN_TIME_DIM_TAGS = {2: np.zeros(2), 3: np.zeros(3)}
+
+
+def tag_for(dim: int, compile_time: bool = True) -> np.ndarray:
+    """The ``dim_tag`` a kernel gets for ``dim``: compile-time unless a kernel measured faster without."""
+    return (DIM_TAGS if compile_time else RUN_TIME_DIM_TAGS)[dim]
+

@@ -28,7 +28,7 @@ import numba as nb
 import numpy as np
 
 from . import parallel
-from .indexing import U
+from .indexing import DIM_TAGS, U
 
 
 @nb.njit(nogil=True, cache=True)
@@ -179,7 +179,7 @@ def _build_lists(xs, xsf, h2, cell_id, cell_start, cell_particles, row_offsets, 
     skipped cell holds no neighbour. (In 2D, where it saves ~10 % of the candidates, it was 17 %
     slower, and is not used.)
     """
-    dim = dim_tag.ndim  # a compile-time constant: see NeighborGrid.dim_tag
+    dim = dim_tag.ndim if dim_tag.ndim > 1 else dim_tag.shape[0]  # compile-time (update_with; indexing.py)
     last = nbr.shape[1] - 1
     reach = h2 * (1.0 + 1e-9)  # a cell at least this far (squared) holds no neighbour; the margin covers round-off
     inv_cell = 1.0 / cell
@@ -283,12 +283,7 @@ class NeighborGrid:
         self.cell_id = np.zeros(0, dtype=np.int64)
         self.cell_particles = np.zeros(0, dtype=np.int64)
         self.generation = 0  # counts list rebuilds, so a solver can tell its fused results are current
-        # an array whose number of axes is the dimension: _build_lists reads dim = dim_tag.ndim,
-        # which Numba knows when it compiles, so its 2D and 3D versions are compiled apart without
-        # the "if dim == 3" tests in the innermost loop (x.shape[1] is known only at run time).
-        # Measured faster in 2D and 3D (docs/developer/performance.md). (The fused kernels of
-        # physics/density.py take it but measured faster without it in 3D.)
-        self.dim_tag = np.zeros((1,) * self.dim)
+        self.dim_tag = DIM_TAGS[self.dim]  # the compile-time dimension tag, update_with's default (indexing.py)
         self._xs = np.zeros((0, self.dim))
 
     def _ensure(self, n: int) -> None:
@@ -310,26 +305,29 @@ class NeighborGrid:
         """Rebuild the cell list and the cached neighbour lists for positions x."""
         self.update_with(_build_lists, x)
 
-    def update_with(self, kernel, x: np.ndarray, *extra) -> list:
+    def update_with(self, kernel, x: np.ndarray, *extra, dim_tag=None) -> list:
         """Rebuild with a custom list-building range kernel that also computes something per particle.
 
         ``kernel(xs, xs_flat, h2, cell_id, cell_start, cell_particles, row_offsets, nbr, nbr_flat,
         nbr_count, dim_tag, lo, cell, dims_inner, *extra, start, stop)`` (``xs_flat``, ``nbr_flat``:
-        flat views of xs and nbr; ``dim_tag``: see ``__init__``; the last three for
-        :func:`cell_offsets`) must fill the lists with the neighbours ``_build_lists`` finds (in
-        an order of its own: the fused kernels of physics/density.py scan all 3^dim cells of
-        each particle, row by row), the same whatever the thread count, and return
+        flat views of xs and nbr; ``dim_tag``: the kernel's dimension (``indexing.tag_for``), by
+        default the compile-time tag, with which :func:`_build_lists` measured faster in 2D and
+        3D; the last three for :func:`cell_offsets`) must fill the lists with the neighbours
+        ``_build_lists`` finds (in an order of its own: the fused kernel of physics/density.py
+        scans all 3^dim cells of each particle, row by row), the same whatever the thread count, and return
         the largest neighbour count first (alone or as the first item of a tuple); a solver uses
         this to fuse its first neighbour pass (e.g. density) into the search. Returns the
         per-thread results of the final (non-overflowing) pass.
         """
         self.sort(x)
+        if dim_tag is None:
+            dim_tag = self.dim_tag
         while True:
             # the flat views beside xs and nbr: a reshape inside each kernel costs ~0.05 s of compile
             # time per kernel on a cold cache (sphfluid/indexing.py)
             parts = parallel.run(kernel, x.shape[0], self._xs, self._xs.reshape(-1), self.h * self.h, self.cell_id,
                                  self.cell_start, self.cell_particles, self.row_offsets, self.nbr,
-                                 self.nbr.reshape(-1), self.nbr_count, self.dim_tag, self.lower, self.cell,
+                                 self.nbr.reshape(-1), self.nbr_count, dim_tag, self.lower, self.cell,
                                  self.dims_inner, *extra)
             worst = max(q[0] if isinstance(q, tuple) else q for q in parts)
             # a full row counts as overflow: the branch-free search writes every candidate to the

@@ -200,44 +200,58 @@ def test_table_exactly_as_wide_as_the_largest_count(cloud, extra):
 
 
 @given(clouds(), st.booleans())
-def test_the_two_fused_search_kernels_give_the_same_bits(cloud, narrow):
-    """muller2003 switches between the branching and the branch-free list+density kernels by
-    their speed alone, so both must give identical lists, densities and pressures (narrow: a
-    table one wider than the largest count, the branch-free kernel's edge case)."""
+def test_fused_search_finds_the_lists_and_sums_the_density(cloud, narrow):
+    """muller2003's search that sums the density as it goes: the all-pairs sets, and rho, p and the
+    compression statistics of a NumPy sum over those pairs (narrow: a table one wider than the
+    largest count, the branch-free compaction's edge case, where the last slot may hold a
+    rejected candidate)."""
     from sphfluid.physics.density import lists_and_density_poly6
 
     lower, upper, h, x = cloud
     x = np.ascontiguousarray(x)
     n = x.shape[0]
     mass = np.linspace(0.5, 1.5, n)
-    width = max((len(s) for s in brute_force_neighbors(x, h)), default=0) + 1 if narrow else 0
-    out = []
-    for compact in (False, True):
-        g = NeighborGrid(lower, upper, h, width=width)
-        rho, p = np.zeros(n), np.zeros(n)
-        stats = lists_and_density_poly6(g, x, mass, h, 3.0 / h ** 8, 500.0, 1.0, rho, p, 0.5, compact)
-        rows = [g.nbr[i, : g.nbr_count[i]].tolist() for i in range(n)]
-        out.append((rows, rho.tobytes(), p.tobytes(), stats))
-    assert out[0] == out[1]
+    want = brute_force_neighbors(x, h)
+    width = max((len(s) for s in want), default=0) + 1 if narrow else 0
+    c, k, rho0, neg = 3.0 / h ** 8, 500.0, 1.0, 0.5
+    g = NeighborGrid(lower, upper, h, width=width)
+    rho, p = np.zeros(n), np.zeros(n)
+    emax, eavg = lists_and_density_poly6(g, x, mass, h, c, k, rho0, rho, p, neg)
+    assert_same_neighbours(g.as_sets(), want, x, h)
+    ref = mass * c * h ** 6  # the particle itself
+    for i, s in enumerate(want):
+        j = np.array(sorted(s), dtype=np.int64)
+        if j.size:
+            q = h * h - np.sum((x[j] - x[i]) ** 2, axis=1)
+            ref[i] += np.sum(mass[j] * c * q ** 3)
+    # the same terms summed in another order: round-off of a few ulps of the largest term
+    # (each term <= m c h^6, at most 40 of them), never more
+    scale = np.max(mass, initial=0.0) * c * h ** 6 * (1 + max((len(s) for s in want), default=0))
+    np.testing.assert_allclose(rho, ref, rtol=0, atol=1e-13 * scale)
+    pref = k * (rho - rho0)
+    np.testing.assert_array_equal(p, np.where(pref >= 0, pref, neg * pref))
+    e = rho / rho0 - 1.0
+    assert emax == max(float(np.max(e, initial=0.0)), 0.0)
+    assert eavg == pytest.approx(float(np.sum(e[e > 0])) / n if n else 0.0, rel=1e-12, abs=1e-300)
 
 
-def test_faster_of_two_probes_both_and_keeps_the_faster():
-    from sphfluid.solvers.muller2003 import FasterOfTwo
+@pytest.mark.parametrize("dim", (2, 3))
+def test_the_run_time_tag_gives_the_compile_time_tags_lists(dim, rng):
+    """A kernel reads its dimension from either kind of tag (indexing.py): the list builder
+    compiled for the run-time tag must give the arrays of its compile-time version."""
+    from sphfluid.indexing import tag_for
+    from sphfluid.neighbors import _build_lists
 
-    chooser = FasterOfTwo(interval=10, steps=2)
-    cost = {False: 2.0, True: 1.0}  # the second kernel is faster
-    used = []
-    for _ in range(30):
-        second = chooser.pick()
-        used.append(second)
-        chooser.record(second, cost[second])
-    assert used[:4] == [False, False, True, True]  # the probe: each twice
-    assert all(used[4:10]) and used[10:14] == [False, False, True, True] and all(used[14:20])
-    cost = {False: 1.0, True: 2.0}  # now the first is: the next probe switches back
-    for _ in range(5):  # calls 30-33 probe, 34 uses the new choice
-        second = chooser.pick()
-        chooser.record(second, cost[second])
-    assert second is False and chooser.pick() is False
+    x = rng.uniform(0.0, 1.0, size=(400, dim))
+    h = 0.1 if dim == 2 else 0.2
+    tables = []
+    for compile_time in (True, False):
+        g = NeighborGrid(np.zeros(dim), np.ones(dim), h)
+        g.update_with(_build_lists, x, dim_tag=tag_for(dim, compile_time))
+        tables.append((g.nbr.copy(), g.nbr_count.copy()))
+    np.testing.assert_array_equal(tables[0][1], tables[1][1])
+    np.testing.assert_array_equal(tables[0][0], tables[1][0])
+    assert_same_neighbours(g.as_sets(), brute_force_neighbors(x, h), x, h)
 
 
 @pytest.mark.parametrize("dim", (2, 3))

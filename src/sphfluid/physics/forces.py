@@ -34,17 +34,23 @@ import numba as nb
 import numpy as np
 
 from .. import parallel
-from ..indexing import DIM_TAGS, U
+from ..indexing import U, tag_for
 from .collide import SAFE_FASTMATH, collide_one
 
 _NO_GEOMETRY = (np.zeros(3), np.ones(3), np.zeros((0, 4)), np.zeros(1, dtype=np.int64), np.zeros((0, 4)))
+
+
+def _dim_tag(x):
+    """The force pass's dimension: a compile-time constant in 2D, where it is faster with the same
+    bits, read at run time in 3D, where the constant gave nothing (docs/developer/performance.md)."""
+    return tag_for(x.shape[1], compile_time=x.shape[1] == 2)
 
 
 def muller_accelerations(x, v, mass, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_lap,
                          mu, sigma, threshold, gravity, push, a):
     """Write a_i for every particle. gravity is (3,); push is (center x, y, z, radius, signed strength)."""
     lower, upper, planes, poly_start, spheres = _NO_GEOMETRY
-    parallel.run(_forces_range, x.shape[0], DIM_TAGS[x.shape[1]], x, v, mass / rho, rho, p, nbr, nbr_count, h,
+    parallel.run(_forces_range, x.shape[0], _dim_tag(x), x, v, mass / rho, rho, p, nbr, nbr_count, h,
                  c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold, gravity, push, a, False, 0.0,
                  lower[:x.shape[1]], upper[:x.shape[1]], planes, poly_start, spheres, 0.0, x, v, x.view(np.int64),
                  v.view(np.int64), x.reshape(-1), v.reshape(-1), nbr.reshape(-1))
@@ -56,7 +62,7 @@ def muller_step(x, v, mass, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_
 
     Returns (max finite speed^2 after the step, number of particles with non-finite results).
     """
-    parts = parallel.run(_forces_range, x.shape[0], DIM_TAGS[x.shape[1]], x, v, mass / rho, rho, p, nbr, nbr_count,
+    parts = parallel.run(_forces_range, x.shape[0], _dim_tag(x), x, v, mass / rho, rho, p, nbr, nbr_count,
                          h, c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold, gravity, push, a, True, dt, lower,
                          upper, planes, poly_start, spheres, restitution, x_out, v_out, x_out.view(np.int64),
                          v_out.view(np.int64), x.reshape(-1), v.reshape(-1), nbr.reshape(-1))
@@ -69,11 +75,7 @@ def muller_step(x, v, mass, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_
 def _forces_range(dim_tag, x, v, vol, rho, p, nbr, nbr_count, h, c_poly6, c_spiky, c_visc_lap, mu, sigma, threshold,
                   gravity, push, a, integrate, dt, lower, upper, planes, poly_start, spheres, restitution,
                   x_out, v_out, x_bits, v_bits, xf, vf, nbrf, start, stop):
-    # the dimension a compile-time constant in 2D (an array of dim axes, indexing.DIM_TAGS), where
-    # it is faster with the same bits; 3D keeps the run-time x.shape[1] (no gain there), as the
-    # fused search kernels of density.py do, where the constant made 3D slower
-    # (docs/developer/performance.md)
-    dim = 2 if dim_tag.ndim == 2 else x.shape[1]
+    dim = dim_tag.ndim if dim_tag.ndim > 1 else dim_tag.shape[0]  # 2D compile-time, 3D run-time (_dim_tag)
     ud = U(dim)  # the pair loop: unsigned indices into xf, vf, nbrf, flat views of x, v, nbr (sphfluid/indexing.py)
     width = U(nbr.shape[1])
     h2 = h * h

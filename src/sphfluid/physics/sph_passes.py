@@ -116,7 +116,7 @@ def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, 
 @nb.njit(nogil=True, fastmath=True, cache=True, error_model="numpy")
 def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, want, den_min, pair_start, pidx, pf, pv, rho,
                    bsw, gb, bcount, ncount, alpha, dim_tag, start, stop):
-    dim = dim_tag.ndim  # a compile-time constant (sphfluid/indexing.py)
+    dim = dim_tag.ndim if dim_tag.ndim > 1 else dim_tag.shape[0]  # compile-time (indexing.py)
     ud = U(dim)
     xf = x.reshape(x.size)  # flat views, unsigned indices (sphfluid/indexing.py)
     gf = pf.reshape(pf.size)
@@ -249,7 +249,7 @@ def pressure_velocity_range(v, k, kappa, kb, pair_start, pidx, pf, gb, fb_start,
     Pair loops index with unsigned integers into flat views, the dimension a compile-time
     constant (``dim_tag``; sphfluid/indexing.py); ``v`` and ``pf`` must be C-contiguous.
     """
-    nd = dim_tag.ndim
+    nd = dim_tag.ndim if dim_tag.ndim > 1 else dim_tag.shape[0]  # compile-time (indexing.py)
     dim = U(nd)
     vf = v.reshape(v.size)
     gf = pf.reshape(pf.size)
@@ -322,7 +322,7 @@ def normals_pass(x, mass, rho, nbr, nbr_count, period, kern, out, pair_cache=Non
 @nb.njit(nogil=True, fastmath=True, cache=True)
 def _normals_cached_range(rho, rho0, h, pair_start, pidx, pf, out, dim_tag, start, stop):
     """n_i = h rho0 sum_j pf[p] / rho_j over the pair cache (pf[p] = V_j grad W_ij, V_j = m_j / rho0)."""
-    nd = dim_tag.ndim
+    nd = dim_tag.ndim if dim_tag.ndim > 1 else dim_tag.shape[0]  # compile-time (indexing.py)
     ud = U(nd)
     gf = pf.reshape(pf.size)
     c = h * rho0
@@ -396,7 +396,7 @@ def nonpressure_pass(x, v, mass, rho, nbr, nbr_count, period, kern, rest_density
 @nb.njit(nogil=True, fastmath=True, cache=True, error_model="numpy")
 def _nonpressure_range(x, v, mass, rho, nbr, nbr_count, period, h, kind, kw, rho0, mu, mu_wall, bvisc, normals,
                        gamma, c_coh, badh, beta, gravity, push, pair_start, pidx, pv, a, dim_tag, start, stop):
-    dim = dim_tag.ndim  # a compile-time constant (sphfluid/indexing.py)
+    dim = dim_tag.ndim if dim_tag.ndim > 1 else dim_tag.shape[0]  # compile-time (indexing.py)
     ud = U(dim)  # the pair loops: unsigned indices into flat views
     vf = v.reshape(v.size)
     xf = x.reshape(x.size)

@@ -110,7 +110,7 @@ def _velocity_divergence(i, vf, gb, pair_start, pidx, gf, nd):
 @nb.njit(nogil=True, fastmath=True, cache=True)
 def _divergence_range(v, pair_start, pidx, pf, gb, alpha, ncount, min_nb, clamp, dt, b, k, dim_tag, start, stop):
     """b_i = max(D rho_i / D t / rho0, 0) [BK17 eq. (9)], k_i = b_i alpha_i / dt [BK17 eq. (11)]."""
-    nd = dim_tag.ndim
+    nd = dim_tag.ndim if dim_tag.ndim > 1 else dim_tag.shape[0]  # compile-time (indexing.py)
     vf = v.reshape(v.size)
     gf = pf.reshape(pf.size)
     total = 0.0
@@ -133,7 +133,7 @@ def _density_adv_range(v, rho, rho0, target, pair_start, pidx, pf, gb, alpha, cl
                        stop):
     """rho*_i / rho0 = rho_i / rho0 + dt sum_j V_j (v_i - v_j) . grad W_ij  [BK17 sec. 3.3];
     err_i = max(rho*_i / rho0 - 1, 0); k_i = err_i alpha_i / dt^2  [BK17 eq. (11)]."""
-    nd = dim_tag.ndim
+    nd = dim_tag.ndim if dim_tag.ndim > 1 else dim_tag.shape[0]  # compile-time (indexing.py)
     vf = v.reshape(v.size)
     gf = pf.reshape(pf.size)
     total = 0.0

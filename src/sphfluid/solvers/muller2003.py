@@ -7,8 +7,7 @@ One step (:meth:`Muller2003.step`):
 
 1. neighbours: the cached grid lists, built by :meth:`update_neighbors` right before the step;
 2. density by poly6 summation and pressure p = k (rho - rho0)   [MCG03 eqs. (3), (12)],
-   summed during the neighbour search itself (one pass over the candidates; of the two
-   search kernels, which give the same bits, the faster one, timed now and then)
+   summed during the neighbour search itself (one pass over the candidates)
    (negative pressures scaled by negative_pressure_factor, 1 by default: the thesis' law);
 3. accelerations: symmetric spiky pressure, viscosity-kernel viscosity, colour-field
    surface tension, gravity, push/pull                          [MCG03 eqs. (10), (14), (19)];
@@ -23,7 +22,6 @@ update it meant: the position uses the *new* velocity.)
 from __future__ import annotations
 
 import math
-import time
 
 import numpy as np
 
@@ -31,43 +29,6 @@ from ..kernels import KernelCoefficients
 from ..physics.density import density_poly6_linear_eos, lists_and_density_poly6
 from ..physics.forces import muller_step
 from .base import Solver, StepStats, gravity3, guard_check
-
-#: every this many list builds the solver times each search kernel on PROBE_STEPS builds
-PROBE_INTERVAL = 200
-PROBE_STEPS = 2
-
-
-class FasterOfTwo:
-    """Chooses between two kernels that compute the same bits, by timing each now and then.
-
-    Calls 0 .. PROBE_STEPS - 1 of every PROBE_INTERVAL use the first kernel, the next
-    PROBE_STEPS the second; the faster (its quickest call) serves until the next probe. The
-    choice changes only the speed, never a result, so runs stay reproducible.
-    """
-
-    def __init__(self, interval: int = PROBE_INTERVAL, steps: int = PROBE_STEPS):
-        self.interval = max(interval, 2 * steps + 1)
-        self.steps = steps
-        self.calls = 0
-        self.second = False
-        self._best = [math.inf, math.inf]
-
-    def pick(self) -> bool:
-        """True for the second kernel on this call."""
-        phase = self.calls % self.interval
-        if phase < 2 * self.steps:
-            return phase >= self.steps
-        return self.second
-
-    def record(self, second: bool, seconds: float) -> None:
-        phase = self.calls % self.interval
-        if phase == 0:
-            self._best = [math.inf, math.inf]
-        if phase < 2 * self.steps:
-            self._best[int(second)] = min(self._best[int(second)], seconds)
-            if phase == 2 * self.steps - 1:
-                self.second = self._best[1] < self._best[0]
-        self.calls += 1
 
 
 class Muller2003(Solver):
@@ -82,9 +43,6 @@ class Muller2003(Solver):
         super().__init__(geometry, dim)
         self._coef = None
         self._fused = None  # (grid, generation, rho, p, emax, eavg) of the last fused search
-        # the search with a branch on r < h predicts well on a lattice, the branch-free one in a
-        # disordered flow (physics/density.py); both give the same bits
-        self.search_kernel = FasterOfTwo()
 
     def _coefficients(self, h: float) -> KernelCoefficients:
         if self._coef is None or self._coef.h != h:
@@ -105,11 +63,8 @@ class Muller2003(Solver):
         h = params.support_radius
         c = self._coefficients(h)
         rho, p = self.scratch("rho", state.rho), self.scratch("p", state.p)
-        compact = self.search_kernel.pick()
-        t0 = time.perf_counter()
         emax, eavg = lists_and_density_poly6(grid, state.x, state.mass, h, c.poly6, params.pressure_constant,
-                                             params.rest_density, rho, p, params.negative_pressure_factor, compact)
-        self.search_kernel.record(compact, time.perf_counter() - t0)
+                                             params.rest_density, rho, p, params.negative_pressure_factor)
         self._fused = (grid, grid.generation, rho, p, emax, eavg)
 
     def _density_for(self, state, neighbors, params):

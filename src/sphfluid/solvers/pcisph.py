@@ -77,7 +77,7 @@ def _predicted_density_range(v_pred, rho, inv_rho0, dt, pair_start, pidx, pf, fb
                              start, stop):
     """err_i = max(rho*_i / rho0 - 1, 0) with rho*_i / rho0 = rho_i / rho0 + dt (sum_j V_j (v*_i - v*_j) . grad W_ij
     + sum_b V_b v*_i . grad W_ib) (the continuity equation over the step); k_i += scale err_i."""
-    dim = dim_tag.ndim  # compile-time; the pair loop reads flat views (sphfluid/indexing.py)
+    dim = dim_tag.ndim if dim_tag.ndim > 1 else dim_tag.shape[0]  # compile-time (indexing.py)
     vf = v_pred.reshape(v_pred.size)
     gf = pf.reshape(pf.size)
     total = 0.0
