@@ -25,7 +25,7 @@ Keep index arithmetic all-unsigned: Numba types ``uint64 op int64`` as float64.
 
 A ``reshape`` inside a kernel costs ~0.05 s of compile time on a cold cache (its error paths
 are compiled with it): the kernels of the main job (muller2003: the force pass and the
-fused searches, through ``NeighborGrid.update_with``) therefore get their flat views as
+fused search, through ``NeighborGrid.update_with``) therefore get their flat views as
 arguments, made by the Python caller (``a.reshape(-1)``, a view of a C-contiguous array).
 The pressure solvers' kernels reshape inside (their first step compiles ~0.6 s longer).
 
