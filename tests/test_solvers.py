@@ -27,7 +27,9 @@ from sphfluid.physics.periodic_neighbors import PeriodicNeighborGrid
 from sphfluid.scenes import from_dict
 from sphfluid.solvers.base import Forcing, InstabilityDetected
 
-SOLVERS = ("wcsph", "pcisph", "dfsph")
+SOLVERS = ("wcsph", "pcisph", "dfsph", "deltasph")
+#: the solvers whose density is the kernel sum (deltasph evolves it, from a hydrostatic start)
+SUMMATION_SOLVERS = ("wcsph", "pcisph", "dfsph")
 G = 9.81
 
 
@@ -110,7 +112,7 @@ def test_cohesion_moment_positive_and_scales():
 # --- Akinci boundary ----------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("dim", (2, 3))
-@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("solver", SUMMATION_SOLVERS)
 def test_lattice_at_walls_starts_at_rest_density(dim, solver):
     """Boundary volumes complete the fluid lattice: a block filling a tank corner has rho = rho0 everywhere,
     also in the layer next to the walls and in the corner (Akinci's formula alone over-counts by 3-5 %)."""
@@ -438,7 +440,7 @@ def test_hydrostatic_pressure(dim, solver):
     # tight tolerances: in a tank only 8-15 layers deep the default average criterion is met while the
     # warm-started pressure is still far below hydrostatic (docs/solvers.md)
     extra = {"wcsph": {"expected_max_speed": 2.0}, "dfsph": {"dfsph_density_tolerance": 0.01},
-             "pcisph": {"pcisph_density_tolerance": 0.01}}[solver]
+             "pcisph": {"pcisph_density_tolerance": 0.01}, "deltasph": {"expected_max_speed": 2.0}}[solver]
     sim = sphfluid.Simulation(scene(dim, up, [box([0] * dim, fl)], solver, particle_spacing=dx, viscosity=3.0,
                                     time_step=0.002, **extra))
     t_end = 1.5 if solver == "wcsph" else 1.0

@@ -11,6 +11,7 @@ muller2003     Mueller, Charypar & Gross 2003: linear EOS, reflecting walls (the
 wcsph          Becker & Teschner 2007: Tait EOS, artificial viscosity, Akinci 2012 walls
 pcisph         Solenthaler & Pajarola 2009: predictive-corrective pressure, Akinci 2012 walls
 dfsph          Bender & Koschier 2015/2017: divergence-free + constant-density solves
+deltasph       delta-SPH (Fourtakas et al. 2019's density diffusion), Tait EOS, Adami 2012 wall pressure
 =============  ==========================================================================
 
 :data:`DEFAULT` (dfsph) is the solver of every built-in scene and of a scene file that
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 from .base import Forcing, InstabilityDetected, Solver, StepStats
 from .dfsph import DFSPH
+from .fourtakas2019 import DeltaSPH
 from .muller2003 import Muller2003
 from .pcisph import PCISPH
 from .wcsph import WCSPH
@@ -30,6 +32,7 @@ _REGISTRY: dict[str, type[Solver]] = {
     WCSPH.name: WCSPH,
     PCISPH.name: PCISPH,
     DFSPH.name: DFSPH,
+    DeltaSPH.name: DeltaSPH,
 }
 
 

@@ -46,7 +46,7 @@ from ..physics.sph_passes import (advect_pass, boundary_density_pass, density_pa
                                   normals_pass)
 from .base import InstabilityDetected, Solver, StepStats, density_errors, gravity3, guard_check
 
-PARTICLE_SOLVERS = ("wcsph", "pcisph", "dfsph")
+PARTICLE_SOLVERS = ("wcsph", "pcisph", "dfsph", "deltasph")
 
 declare(
     Param("cfl_number", "1", 0.2, 0.01, 1.0,

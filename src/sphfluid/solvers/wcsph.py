@@ -55,14 +55,16 @@ VISC_EPS = 0.01  # the 0.01 h^2 regulariser of Monaghan's Pi_ij
 
 declare(
     Param("expected_max_speed", "m/s", 5.0, 1e-3, 1e3,
-          "WCSPH: the largest speed the flow is expected to reach; the speed of sound is this over sqrt(eta).",
-          symbol="v_max", solvers=("wcsph",), log=True, group="solver"),
+          "WCSPH, deltasph: the largest speed the flow is expected to reach, which sets the speed of sound "
+          "(wcsph: v_max / sqrt(eta); deltasph: sound_speed_ratio * v_max).",
+          symbol="v_max", solvers=("wcsph", "deltasph"), log=True, group="solver"),
     Param("density_variation", "1", 0.01, 1e-4, 0.1,
           "WCSPH: the density variation eta the sound speed is chosen for, c_s = v_max / sqrt(eta) (BT07: 1 %).",
           symbol="eta", solvers=("wcsph",), log=True, group="solver"),
     Param("artificial_viscosity", "1", 0.05, 0.0, 1.0,
-          "WCSPH: Monaghan's artificial viscosity alpha (BT07 use 0.08 to 0.5; 0: none).",
-          symbol="alpha", solvers=("wcsph",), group="solver"),
+          "WCSPH, deltasph: Monaghan's artificial viscosity alpha (BT07 use 0.08 to 0.5; deltasph defaults to "
+          "0.01, as DualSPHysics; 0: none).",
+          symbol="alpha", solvers=("wcsph", "deltasph"), group="solver"),
     Param("xsph", "1", 0.0, 0.0, 1.0,
           "WCSPH: XSPH velocity smoothing epsilon of the particle motion (0: off; 0.5 is Monaghan's value).",
           symbol="eps", solvers=("wcsph",), group="solver"),

@@ -1,0 +1,492 @@
+"""deltasph: weakly compressible SPH with delta-SPH density diffusion (Fourtakas et al. 2019's
+hydrostatic-corrected form) and wall pressure extrapolated onto the boundary particles (Adami,
+Hu & Adams 2012): the engineering solver of DualSPHysics, PySPH's delta-SPH scheme and
+TrixiParticles, written for sphfluid's Akinci boundary particles.
+
+References
+
+[MC09]  D. Molteni, A. Colagrossi. A simple procedure to improve the pressure evaluation in
+        hydrodynamic context using the SPH. Comput. Phys. Commun. 180:861-872, 2009.
+[AC10]  M. Antuono, A. Colagrossi, S. Marrone, D. Molteni. Free-surface flows solved by means
+        of SPH schemes with numerical diffusive terms. Comput. Phys. Commun. 181:532-549, 2010.
+[F19]   G. Fourtakas, J.M. Dominguez, R. Vacondio, B.D. Rogers. Local uniform stencil (LUST)
+        boundary condition for arbitrary 3-D boundaries in parallel smoothed particle
+        hydrodynamics (SPH) models. Comput. Fluids 190:346-361, 2019 (sect. 2: the density
+        diffusion term with the hydrostatic correction, as DualSPHysics uses it).
+[AHA12] S. Adami, X.Y. Hu, N.A. Adams. A generalized wall boundary condition for smoothed
+        particle hydrodynamics. J. Comput. Phys. 231:7057-7075, 2012.
+[M92]   J.J. Monaghan. Smoothed particle hydrodynamics. Annu. Rev. Astron. Astrophys.
+        30:543-574, 1992.
+[M05]   J.J. Monaghan. Smoothed particle hydrodynamics. Rep. Prog. Phys. 68:1703-1759, 2005
+        (sect. 9, the leapfrog with velocity-dependent forces).
+[MFZ97] J.P. Morris, P.J. Fox, Y. Zhu. Modeling low Reynolds number incompressible flows
+        using SPH. J. Comput. Phys. 136:214-226, 1997.
+
+h is the support radius (2 dx by default), h_s = h / 2 the smoothing length of the cubic
+spline; W_ij = W(x_i - x_j), grad W_ij = f(r) x_ij with f = W'(r) / r; j runs over fluid
+neighbours, b over boundary particles (boundary/akinci2012.py) with volume V_b and mass
+psi_b = rho0 V_b.
+
+Equation of state (Tait, [M92] / [AC10] eq. (2) in the form of [F19]):
+
+    p = B ((rho / rho0)^7 - 1),   B = rho0 c0^2 / 7,   c0 = sound_speed_ratio * expected_max_speed
+
+Negative pressures are kept (delta-SPH does not clamp). c0 is chosen from the premise
+``expected_max_speed`` (premise_speed): with c0 >= 10 v_max the Mach number stays below
+0.1 and the density varies by about Ma^2 = 1 % [M92]. DualSPHysics and TrixiParticles
+take c0 = 20 sqrt(g H) for a dam break of height H, i.e. ratio 10 with v_max = 2 sqrt(g H).
+
+Continuity with density diffusion ([MC09] eq. (5), [AC10] eq. (4); hydrostatic correction [F19]):
+
+    D rho_i / Dt = sum_j m_j v_ij . grad W_ij + sum_b psi_b v_i . grad W_ib
+                   + 2 delta h_s c0 sum_j V_j (rho_ji - rho^H_ji) (x_ji . grad W_ij) / |x_ij|^2
+
+with V_j = m_j / rho_j, rho_ji = rho_j - rho_i, delta = 0.1 ([MC09], [AC10], [F19]), and the
+hydrostatic density difference of [F19]
+
+    rho^H_ji = rho0 ((1 + rho0 g . (x_j - x_i) / B)^(1/7) - 1)  ~=  rho0 g . (x_j - x_i) / c0^2.
+
+Here the first-order expansion is used (one product per pair instead of a power): the two
+differ by (6/49) eps^2 rho0 with eps = 7 g r / c0^2 <= 3e-4 for r <= h in the dam breaks
+(c0 = 20 sqrt(g H), h = H / 30), nine orders below rho0. The correction makes the term vanish
+where the density is the hydrostatic one (tests/test_deltasph.py): Molteni & Colagrossi's
+plain term diffuses the hydrostatic density gradient itself, and a tank at rest drifts
+([F19] sect. 2, [AC10] sect. 3, which instead renormalise the gradient). The diffusion
+acts between fluid particles only (as in [F19]'s DBC and mDBC runs): the wall densities
+follow from the extrapolated pressure.
+
+Momentum (symmetric pressure force, [M92] eq. (3.3); Monaghan's viscosity [M92] eq. (4.1); the
+laminar viscosity of [MFZ97] eq. (8)):
+
+    a_i = g - sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij) grad W_ij
+            - sum_b psi_b (p_i/rho_i^2 + p_b/rho_b^2 + Pi_ib) grad W_ib
+            + sum_j m_j 2 mu / (rho_i rho_j) (x_ij . grad W_ij) / (r^2 + 0.01 h^2) v_ij + walls' mu term,
+    Pi_ij = -alpha h_s c0 (v_ij . x_ij) / (rho_ij (r^2 + 0.01 h_s^2))  for v_ij . x_ij < 0, else 0,
+
+rho_ij = (rho_i + rho_j) / 2, alpha = artificial_viscosity (0.01 here; DualSPHysics' default,
+[F19] uses 0.01-0.02). Against the walls Pi_ib takes v_b = 0 and is scaled by
+boundary_viscosity. The physical viscosity, surface tension, adhesion and the push tool come
+from the shared passes (solvers/pressure_base.py).
+
+Wall pressure ([AHA12] eq. (27) and (28)), on the Akinci boundary particles at rest (a_w = 0):
+
+    p_b = (sum_f p_f W_bf + g . sum_f rho_f (x_b - x_f) W_bf) / sum_f W_bf,
+    rho_b = rho0 (1 + p_b / B)^(1/7)
+
+over the fluid neighbours f of b. p_b is clamped at 0 (the wall only pushes): a sparse
+neighbourhood of splashing fluid extrapolates to a negative wall pressure that would pull
+the fluid onto the wall. The wall thus carries the fluid's pressure plus the hydrostatic
+rise across the gap, and the force on the fluid is smooth where the fluid lies on it.
+
+Time integration: leapfrog kick-drift-kick with one force evaluation per step ([M05] sect. 9;
+velocity Verlet for the positions). State of step n: x^n, v^(n-1/2), rho^(n-1/2) (the state
+fields ``v_half``, ``rho_half``), the last step dt'. The forces are evaluated at x^n with the
+predicted v^n = v^(n-1/2) + dt'/2 a^(n-1) and rho^n (what ``state.v``, ``state.rho`` hold
+between steps), then
+
+    v^(n+1/2) = v^(n-1/2) + (dt' + dt)/2 a^n,    rho^(n+1/2) = rho^(n-1/2) + (dt' + dt)/2 D^n,
+    x^(n+1) = x^n + dt v^(n+1/2),
+    v^(n+1) ~ v^(n+1/2) + dt/2 a^n,              rho^(n+1) ~ rho^(n+1/2) + dt/2 D^n  (predicted).
+
+For forces that depend on positions only this is the (symplectic, time-reversible) velocity
+Verlet scheme, second order; the velocity- and density-dependent parts read the predictions,
+whose O(dt^2) error keeps the scheme second order [M05]. The first step starts from the
+initial v and rho (dt' = 0). ``state.v`` is the predicted velocity at the state's time.
+
+Initial density: hydrostatic, p = rho0 |g| d with d the depth below the top of the fluid in
+the same lattice column along gravity (plus dx/2), rho from the equation of state: a column
+released from rest starts in equilibrium instead of ringing (as DualSPHysics initialises).
+
+Time step ([M92], as BT07 and wcsph): dt <= 0.4 h_s / (c0 (1 + 0.6 alpha)) and
+dt <= 0.25 sqrt(h_s / |a|_max), besides the shared CFL, viscous and ramp limits.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from .. import parallel
+from ..boundary.akinci2012 import VISC_EPS, boundary_sums_range
+from ..indexing import DIM_TAGS, U
+from ..params import Param, declare
+from ..physics.csf import colour_gradient_pass, curvature_pass, force_pass
+from ..physics.kernels_cubic import TINY, kernel_f_inv, kernel_w
+from ..physics.sph_passes import gather_neighbours, neighbour_scratch, nonpressure_pass, normals_pass
+from .base import StepStats, gravity3
+from .pressure_base import ParticleSolver
+
+TAIT_GAMMA = 7.0
+AV_EPS = 0.01  # the 0.01 h_s^2 regulariser of Monaghan's Pi_ij [M92]
+ACOUSTIC_CFL = 0.4  # dt <= 0.4 h_s / (c0 (1 + 0.6 alpha)) [M92], as BT07 and wcsph
+FORCE_CFL = 0.25  # dt <= 0.25 sqrt(h_s / |a|_max) [M92]
+
+declare(
+    Param("sound_speed_ratio", "1", 10.0, 5.0, 100.0,
+          "deltasph: the speed of sound as a multiple of expected_max_speed, c0 = ratio * v_max (>= 10 keeps "
+          "the Mach number below 0.1 and the density variation near 1 %).",
+          symbol="c0/v_max", solvers=("deltasph",), log=True, group="solver"),
+    Param("density_diffusion", "1", 0.1, 0.0, 1.0,
+          "deltasph: the delta of the density diffusion term (Molteni & Colagrossi 2009; 0.1 is their value "
+          "and DualSPHysics'; 0: none).", symbol="delta", solvers=("deltasph",), group="solver"),
+)
+
+
+@nb.njit(nogil=True, fastmath=True, cache=True)
+def _tait_range(rho, rho0, B, p, start, stop):
+    """p = B ((rho/rho0)^7 - 1), clamped at 0 (module doc)."""
+    for i in range(start, stop):
+        r = rho[i] / rho0
+        r2 = r * r
+        q = B * (r2 * r2 * r2 * r - 1.0)
+        p[i] = q if q > 0.0 else 0.0
+
+
+@nb.njit(nogil=True, fastmath=True, cache=True)
+def _adami_range(active, bf_start, bf_pair, bf_fluid, fb_w, x, bx, rho, p, gvec, rho0, B, p_b, rho_b, start, stop):
+    """[AHA12] eq. (27), (28): p_b = (sum_f p_f W_bf + g . sum_f rho_f x_bf W_bf) / sum_f W_bf (>= 0),
+    rho_b = rho0 (1 + p_b / B)^(1/7), over the boundary particles ``active[start:stop]``."""
+    dim = x.shape[1]
+    for a in range(start, stop):
+        b = active[a]
+        sw = 0.0
+        sp = 0.0
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for q in range(bf_start[b], bf_start[b + 1]):
+            f = bf_fluid[q]
+            w = fb_w[bf_pair[q]]
+            sw += w
+            sp += p[f] * w
+            rw = rho[f] * w
+            s0 += rw * (bx[b, 0] - x[f, 0])
+            s1 += rw * (bx[b, 1] - x[f, 1])
+            if dim == 3:
+                s2 += rw * (bx[b, 2] - x[f, 2])
+        pb = 0.0
+        if sw > 0.0:
+            pb = (sp + gvec[0] * s0 + gvec[1] * s1 + gvec[2] * s2) / sw
+        pb = pb if pb > 0.0 else 0.0
+        p_b[b] = pb
+        rho_b[b] = rho0 * (1.0 + pb / B) ** (1.0 / TAIT_GAMMA)
+
+
+@nb.njit(nogil=True, fastmath=True, cache=True, error_model="numpy")
+def _forces_range(x, v, mass, rho, p, nbr, nbr_count, period, h, kind, kw, c0, alpha, wall_alpha, delta, mu, gvec,
+                  rho0, bx, p_b, rho_b, fb_start, fb_idx, fb_g, a, drho, dim_tag, start, stop):
+    """One pair loop for continuity, density diffusion, pressure, artificial and laminar viscosity
+    (fluid pairs), then the boundary pairs: a += the pair accelerations, drho = D rho / Dt.
+    Returns the largest |a|^2 of the range."""
+    dim = dim_tag.ndim  # a compile-time constant (sphfluid/indexing.py)
+    xf = x.reshape(x.size)
+    vf = v.reshape(v.size)
+    nbrf = nbr.reshape(nbr.size)
+    width = U(nbr.shape[1])
+    hs = 0.5 * h
+    av_eps2 = AV_EPS * hs * hs
+    mu_eps2 = VISC_EPS * h * h
+    c_av = alpha * hs * c0  # Pi_ij = -c_av vx / (rho_ij (r^2 + eps^2))
+    c_dd = 2.0 * delta * hs * c0
+    c_h = rho0 / (c0 * c0)  # rho^H_ji = c_h g . (x_j - x_i) = -c_h g . x_ij
+    g0 = gvec[0]
+    g1 = gvec[1]
+    g2 = gvec[2]
+    amax = 0.0
+    bd0, bd1, bd2, bw0, bw1, bw2, bm, brho = neighbour_scratch(nbr.shape[1])
+    bp = np.empty(nbr.shape[1])
+    for i in range(start, stop):
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2] if dim == 3 else 0.0
+        vi0 = v[i, 0]
+        vi1 = v[i, 1]
+        vi2 = v[i, 2] if dim == 3 else 0.0
+        rhoi = rho[i]
+        pri = p[i] / (rhoi * rhoi)
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        dr = 0.0
+        row = U(i) * width
+        nc = U(nbr_count[i])
+        gather_neighbours(nc, row, nbrf, xf, vf, mass, rho, dim, xi0, xi1, xi2, vi0, vi1, vi2, period[0],
+                          period[1], period[2], bd0, bd1, bd2, bw0, bw1, bw2, bm, brho)
+        for t in range(nc):
+            bp[t] = p[U(nbrf[row + t])]
+        for t in range(nc):
+            d0 = bd0[t]
+            d1 = bd1[t]
+            d2 = bd2[t]
+            w0 = bw0[t]
+            w1 = bw1[t]
+            w2 = bw2[t]
+            r2 = d0 * d0 + d1 * d1 + d2 * d2
+            r = math.sqrt(r2)
+            rhoj = brho[t]
+            mj = bm[t]
+            # one division for 1/r, 1/rho_j and 1/(rho_i + rho_j) (kernels_cubic.py)
+            sr = rhoi + rhoj
+            dd = 1.0 / (r * rhoj * sr + TINY)
+            f = kernel_f_inv(r, dd * rhoj * sr, h, kind, kw)
+            inv_rhoj = dd * r * sr
+            vx = w0 * d0 + w1 * d1 + w2 * d2
+            # continuity and diffusion with the hydrostatic correction [F19]: (x_ji . grad W_ij) / r^2 = -f
+            rho_h = -c_h * (g0 * d0 + g1 * d1 + g2 * d2)
+            dr += mj * f * (vx - c_dd * inv_rhoj * (rhoj - rhoi - rho_h))
+            # pressure and Monaghan's viscosity (approaching pairs: a select, not a branch)
+            s = pri + bp[t] * inv_rhoj * inv_rhoj
+            av = 2.0 * c_av * (dd * r * rhoj) * vx / (r2 + av_eps2)  # 1/rho_ij = 2/(rho_i + rho_j)
+            s -= av if vx < 0.0 else 0.0
+            s *= -mj * f
+            # laminar viscosity [MFZ97] eq. (8)
+            lam = 2.0 * mu * mj * f * r2 * inv_rhoj / (rhoi * (r2 + mu_eps2))
+            a0 += s * d0 + lam * w0
+            a1 += s * d1 + lam * w1
+            a2 += s * d2 + lam * w2
+        for q in range(fb_start[i], fb_start[i + 1]):
+            b = fb_idx[q]
+            gq0 = fb_g[q, 0]
+            gq1 = fb_g[q, 1]
+            gq2 = fb_g[q, 2] if dim == 3 else 0.0
+            # continuity against the wall at rest: psi_b v_i . grad W_ib, psi_b grad W_ib = rho0 fb_g
+            dr += rho0 * (vi0 * gq0 + vi1 * gq1 + vi2 * gq2)
+            rb = rho_b[b]
+            s = pri + p_b[b] / (rb * rb)
+            if wall_alpha > 0.0:
+                d0 = xi0 - bx[b, 0]
+                d1 = xi1 - bx[b, 1]
+                d2 = xi2 - bx[b, 2] if dim == 3 else 0.0
+                vx = vi0 * d0 + vi1 * d1 + vi2 * d2
+                if vx < 0.0:
+                    s -= 2.0 * wall_alpha * hs * c0 / (rhoi + rb) * vx / (d0 * d0 + d1 * d1 + d2 * d2 + av_eps2)
+            s *= -rho0
+            a0 += s * gq0
+            a1 += s * gq1
+            a2 += s * gq2
+        a[i, 0] += a0
+        a[i, 1] += a1
+        if dim == 3:
+            a[i, 2] += a2
+        drho[i] = dr
+        m = a[i, 0] * a[i, 0] + a[i, 1] * a[i, 1] + (a[i, 2] * a[i, 2] if dim == 3 else 0.0)
+        if m > amax:
+            amax = m
+    return amax
+
+
+@nb.njit(nogil=True, fastmath=True, cache=True)
+def _kick_range(v_half, rho_half, a, drho, kick, half, v_new, rho_new, rho_pred, start, stop):
+    """v_new = v_half + kick a; rho_new = rho_half + kick drho, rho_pred = rho_new + half drho."""
+    dim = a.shape[1]
+    for i in range(start, stop):
+        for d in range(dim):
+            v_new[i, d] = v_half[i, d] + kick * a[i, d]
+        rn = rho_half[i] + kick * drho[i]
+        rho_new[i] = rn
+        rho_pred[i] = rn + half * drho[i]
+
+
+def hydrostatic_density(x, dx, gravity, rest_density, B):
+    """(rho, p) of fluid at rest: p = rho0 |g| (depth below the top of its run of particles in the same
+    lattice column along gravity + dx/2), rho = rho0 (1 + p/B)^(1/7). A gap of more than 1.5 dx in a
+    column starts a new run (a drop above a pool does not weigh on the pool)."""
+    n, dim = x.shape
+    g = np.asarray(gravity, dtype=np.float64)[:dim]
+    gn = float(np.linalg.norm(g))
+    if n == 0 or gn == 0.0:
+        return np.full(n, float(rest_density)), np.zeros(n)
+    up = -g / gn
+    height = x @ up
+    horizontal = x - height[:, None] * up[None, :]
+    key = np.round(horizontal / dx).astype(np.int64)
+    _, col = np.unique(key, axis=0, return_inverse=True)
+    col = col.reshape(-1)
+    order = np.lexsort((-height, col))  # by column, then from the top down
+    hs, cs = height[order], col[order]
+    start = np.ones(n, dtype=bool)
+    start[1:] = (cs[1:] != cs[:-1]) | (hs[:-1] - hs[1:] > 1.5 * dx)
+    run = np.cumsum(start) - 1
+    top = hs[start][run]
+    depth = np.empty(n)
+    depth[order] = top - hs + 0.5 * dx
+    p = rest_density * gn * depth
+    return rest_density * (1.0 + p / B) ** (1.0 / TAIT_GAMMA), p
+
+
+class DeltaSPH(ParticleSolver):
+    name = "deltasph"
+    citation = ("Fourtakas et al. 2019 (delta-SPH density diffusion, hydrostatic correction), Molteni & "
+                "Colagrossi 2009; walls: Adami, Hu & Adams 2012 on Akinci et al. 2012 particles; Monaghan 1992")
+    # Wendland C2 on a support of 3 dx (module doc, "Kernel")
+    parameter_defaults = {"artificial_viscosity": 0.01, "wendland_kernel": True, "smoothing_ratio": 3.0}
+
+    def __init__(self, geometry, dim: int):
+        super().__init__(geometry, dim)
+        self._p_b: np.ndarray | None = None
+        self._rho_b: np.ndarray | None = None
+
+    # --- the premise and the sound speed --------------------------------------------------------
+    def premise_speed(self, params) -> float:
+        """The largest flow speed the sound speed was chosen for (m/s): expected_max_speed."""
+        return float(params.expected_max_speed)
+
+    def sound_speed(self, params) -> float:
+        """c0 = sound_speed_ratio * expected_max_speed."""
+        return params.sound_speed_ratio * params.expected_max_speed
+
+    def stiffness(self, params) -> float:
+        """B = rho0 c0^2 / 7 (Pa)."""
+        return params.rest_density * self.sound_speed(params) ** 2 / TAIT_GAMMA
+
+    def extra_time_step_limit(self, state, params) -> float:
+        hs = 0.5 * params.support_radius
+        dt = ACOUSTIC_CFL * hs / (self.sound_speed(params) * (1.0 + 0.6 * params.artificial_viscosity))
+        if self.last_accel_max > 0.0:
+            dt = min(dt, FORCE_CFL * math.sqrt(hs / self.last_accel_max))
+        return dt
+
+    # --- fields -------------------------------------------------------------------------------------
+    def prepare(self, state, params) -> None:
+        super().prepare(state, params)
+        state.add_field("v_half", self.dim)
+        state.add_field("rho_half")
+
+    def initialize_fields(self, state, grid, params) -> None:
+        """Hydrostatic density and pressure; v^(-1/2) = v^0, rho^(-1/2) = rho^0 (dt' = 0 on the first step)."""
+        self.ensure_boundary(params)
+        rho, p = hydrostatic_density(state.x, params.particle_spacing, gravity3(params), params.rest_density,
+                                     self.stiffness(params))
+        state.rho[:] = rho
+        state.p[:] = p
+        state.extra["v_half"][:] = state.v
+        state.extra["rho_half"][:] = rho
+
+    def boundary_pressure(self):
+        """(x_b, V_b, p_b) of the boundary particles: positions (nb, dim), volumes (nb,), the wall pressure
+        of the last step (Pa, [AHA12] eq. (27)); None before the first step."""
+        if self._p_b is None or self.boundary is None:
+            return None
+        b = self.boundary
+        return b.x, b.volume, self._p_b.copy()
+
+    def carried_state(self) -> dict[str, np.ndarray]:
+        """The ramp (pressure_base) and the wall pressures of the last step (what boundary_pressure reports)."""
+        d = super().carried_state()
+        if self._p_b is not None:
+            d["wall_pressure"] = self._p_b.copy()
+        return d
+
+    def restore_carried_state(self, saved: dict[str, np.ndarray]) -> None:
+        super().restore_carried_state(saved)
+        wp = saved.get("wall_pressure")
+        self._p_b = None if wp is None else np.array(wp, dtype=np.float64)
+
+    # --- one step -------------------------------------------------------------------------------------
+    def _boundary_pass(self, state, params) -> None:
+        """The fluid's boundary sums and this step's fluid-boundary pairs (as the density pass of the
+        other solvers, without the fluid density summation: here the density is evolved)."""
+        n = state.n
+        b = self.ensure_boundary(params)
+        kern = self.kernel(params)
+        _, _, beta, c_adh = self.surface_tension_coefficients(params)
+        self.gb = self.buf("gb", n, 3)
+        self.bvisc = self.buf("bvisc", n)
+        self.badh = self.buf("badh", n, 3)
+        self.bcount = self.buf("bcount", n, 1, np.int32)
+        bsw = self.buf("bsw", n)
+        pairs = self.pairs
+        while True:
+            rec_idx, rec_w, rec_g, cap = pairs.records(parallel.threads(), self.dim)
+            written = parallel.run_indexed(boundary_sums_range, n, state.x, *b.args(), kern.h, kern.kind, kern.w_norm,
+                                           c_adh if beta > 0 else 0.0, b.max_candidates, rec_idx, rec_w, rec_g, cap,
+                                           bsw, self.gb, self.bvisc, self.badh, self.bcount)
+            if max(written) <= cap:
+                break
+            pairs.grow(written)
+        pairs.take(self.bcount, written, b)
+
+    def _external_accelerations(self, state, neighbors, params, forcing, out) -> None:
+        """Gravity, the walls' laminar viscosity, surface tension, adhesion, push/pull into ``out``; the
+        fluid pairs' laminar viscosity is in the fused force pass."""
+        kern = self.kernel(params)
+        gamma, c_coh, beta, _ = self.surface_tension_coefficients(params)
+        normals = self.buf("normals", state.n, 3)
+        mu = params.viscosity / self.laplacian_normalisation(params) if params.viscosity > 0 else 0.0
+        if gamma > 0.0:
+            normals_pass(state.x, state.mass, state.rho, neighbors.nbr, neighbors.nbr_count, self.period, kern,
+                         normals)
+        # a pair cache marker (pv of length 2) with fluid viscosity 0: the shared pass then runs no fluid
+        # pair loop unless the cohesion needs one
+        marker = (np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.int32), np.zeros(2, dtype=np.float32))
+        nonpressure_pass(state.x, state.v, state.mass, state.rho, neighbors.nbr, neighbors.nbr_count, self.period,
+                         kern, params.rest_density, 0.0, mu * params.boundary_viscosity, self.bvisc, normals, gamma,
+                         c_coh, self.badh, beta, gravity3(params),
+                         forcing.packed(params.interaction_radius, params.interaction_strength), out, marker)
+        if params.csf_surface_tension and params.surface_tension > 0.0:
+            grad_c = self.buf("csf_grad_c", state.n, 3)
+            self.curvature = self.buf("csf_curvature", state.n)
+            colour_gradient_pass(state.x, state.mass, params.rest_density, neighbors.nbr, neighbors.nbr_count,
+                                 self.period, kern, self.gb, grad_c)
+            self.surface_delta = self.buf("csf_delta", state.n)
+            curvature_pass(state.x, state.mass, params.rest_density, neighbors.nbr, neighbors.nbr_count, self.period,
+                           kern, grad_c, self.curvature, self.surface_delta)
+            force_pass(params.rest_density, grad_c, self.curvature, self.surface_delta, params.surface_tension, out)
+
+    def accelerations(self, state, neighbors, params, forcing, a, drho):
+        """a^n and D rho / Dt at the state's positions, predicted velocities and densities; also the
+        fluid pressure (returned) and the wall pressure (self._p_b). Returns (p, max |a|)."""
+        n = state.n
+        rho0 = params.rest_density
+        B = self.stiffness(params)
+        c0 = self.sound_speed(params)
+        self._boundary_pass(state, params)
+        p = self.scratch("p", state.p)
+        parallel.run(_tait_range, n, state.rho, rho0, B, p)
+        b = self.boundary
+        p_b = self.buf("p_b", b.n)
+        rho_b = self.buf("rho_b_abs", b.n)
+        p_b[:] = 0.0
+        rho_b[:] = rho0
+        g = gravity3(params)
+        pr = self.pairs
+        parallel.run(_adami_range, pr.active.shape[0], pr.active, pr.bf_start, pr.bf_pair, pr.bf_fluid, pr.fb_w,
+                     state.x, b.x, state.rho, p, g, rho0, B, p_b, rho_b)
+        self._external_accelerations(state, neighbors, params, forcing, a)
+        kern = self.kernel(params)
+        mu = params.viscosity / self.laplacian_normalisation(params) if params.viscosity > 0 else 0.0
+        alpha = params.artificial_viscosity
+        parts = parallel.run(_forces_range, n, state.x, state.v, state.mass, state.rho, p, neighbors.nbr,
+                             neighbors.nbr_count, self.period, kern.h, kern.kind, kern.w_norm, c0, alpha,
+                             alpha * params.boundary_viscosity, params.density_diffusion, mu, g, rho0, b.x, p_b,
+                             rho_b, pr.fb_start, pr.fb_idx, pr.fb_g, a, drho, DIM_TAGS[self.dim])
+        return p, math.sqrt(max(parts)) if parts else 0.0
+
+    def step(self, state, neighbors, params, dt, forcing):
+        """One step: boundary pairs, Tait pressure, wall pressure [AHA12], accelerations and density rate
+        at x^n, then the leapfrog kick-drift (module doc); stability guard; commit."""
+        n = state.n
+        a = self.scratch("a", state.a)
+        drho = self.buf("drho", n)
+        p, amax = self.accelerations(state, neighbors, params, forcing, a, drho)
+        kick = 0.5 * (self._last_dt + dt)
+        half = 0.5 * dt
+        v_new = self.scratch("v", state.v)
+        rho_half = self.scratch("rho_half", state.extra["rho_half"])
+        rho_pred = self.scratch("rho", state.rho)
+        parallel.run(_kick_range, n, state.extra["v_half"], state.extra["rho_half"], a, drho, kick, half, v_new,
+                     rho_half, rho_pred)
+        stats = StepStats(dt=dt, max_speed=0.0, iterations=0)
+        stats.extra["sound_speed"] = self.sound_speed(params)
+        # x^(n+1) = x^n + dt v^(n+1/2) with the clamp and the guard; then v_half <- v^(n+1/2) and the state's
+        # velocity <- the prediction v^(n+1/2) + dt/2 a^n (the clamp's reflection carried over)
+        self.finish(state, params, dt, rho_pred, v_new, stats, a=a, p=p, rho_half=rho_half)
+        np.copyto(state.extra["v_half"], state.v)
+        state.v += half * state.a
+        self._p_b = self.buf("p_b_out", self.boundary.n)
+        np.copyto(self._p_b, self.buf("p_b", self.boundary.n))
+        self.last_accel_max = amax
+        self.note_step(dt, True)
+        return stats
