@@ -100,14 +100,16 @@ def read_reference(name: str) -> dict[str, np.ndarray]:
 
 # --- helpers -------------------------------------------------------------------------------------
 
-def _scene(dim, lower, upper, fluids, solver, **parameters):
+def make_scene(dim, lower, upper, fluids, solver, **parameters):
+    """A Scene of fluid boxes in a walled domain, with these parameters (for the cases)."""
     from .scenes import from_dict  # noqa: PLC0415
 
     return from_dict({"dimension": dim, "solver": solver, "domain": {"lower": list(lower), "upper": list(upper)},
                       "fluid": fluids, "parameters": parameters}, source="validate")
 
 
-def _plt():
+def pyplot():
+    """matplotlib.pyplot on the headless Agg backend."""
     import matplotlib  # noqa: PLC0415
 
     matplotlib.use("Agg")
@@ -511,16 +513,19 @@ CASES: dict[str, Callable[..., CaseResult]] = {
     "droplet": _case_in(".validate_droplet", "case_droplet"),
     "taylor-green": _case_in(".validate_taylor_green", "case_taylor_green"),
     "incompressibility": case_incompressibility,
+    "lobovsky": _case_in(".validate_lobovsky", "case_lobovsky"),
 }
 
 
-def _sim(scene):
+def make_simulation(scene):
+    """A Simulation of the scene."""
     from .simulation import Simulation  # noqa: PLC0415
 
     return Simulation(scene)
 
 
-def _save(fig, res: CaseResult, out: Path) -> CaseResult:
+def save_plot(fig, res: CaseResult, out: Path) -> CaseResult:
+    """Write the case's figure to out/validation-NAME.png and note it in the result."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / f"validation-{res.name}.png"
     fig.tight_layout()
@@ -530,6 +535,10 @@ def _save(fig, res: CaseResult, out: Path) -> CaseResult:
     plt.close(fig)
     res.plot = str(path)
     return res
+
+
+# the names the case modules imported before these helpers were public
+_scene, _plt, _sim, _save = make_scene, pyplot, make_simulation, save_plot
 
 
 def run_case(name: str, solver: str = "dfsph", out: Path = Path("."), **kw) -> CaseResult:

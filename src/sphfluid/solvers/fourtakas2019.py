@@ -121,7 +121,8 @@ from .pressure_base import ParticleSolver
 TAIT_GAMMA = 7.0
 AV_EPS = 0.01  # the 0.01 h_s^2 regulariser of Monaghan's Pi_ij [M92]
 ACOUSTIC_CFL = 0.4  # dt <= 0.4 h_s / (c0 (1 + 0.6 alpha)) [M92], as BT07 and wcsph
-FORCE_CFL = 0.25  # dt <= 0.25 sqrt(h_s / |a|_max) [M92]
+FORCE_CFL = 0.25
+P_MIN_FRACTION = 0.0  # dt <= 0.25 sqrt(h_s / |a|_max) [M92]
 
 declare(
     Param("sound_speed_ratio", "1", 10.0, 5.0, 100.0,
@@ -135,13 +136,13 @@ declare(
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
-def _tait_range(rho, rho0, B, p, start, stop):
-    """p = B ((rho/rho0)^7 - 1), clamped at 0 (module doc)."""
+def _tait_range(rho, rho0, B, p_min, p, start, stop):
+    """p = B ((rho/rho0)^7 - 1), at least p_min (module doc)."""
     for i in range(start, stop):
         r = rho[i] / rho0
         r2 = r * r
         q = B * (r2 * r2 * r2 * r - 1.0)
-        p[i] = q if q > 0.0 else 0.0
+        p[i] = q if q > p_min else p_min
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
@@ -444,7 +445,7 @@ class DeltaSPH(ParticleSolver):
         c0 = self.sound_speed(params)
         self._boundary_pass(state, params)
         p = self.scratch("p", state.p)
-        parallel.run(_tait_range, n, state.rho, rho0, B, p)
+        parallel.run(_tait_range, n, state.rho, rho0, B, P_MIN_FRACTION * B, p)
         b = self.boundary
         p_b = self.buf("p_b", b.n)
         rho_b = self.buf("rho_b_abs", b.n)
