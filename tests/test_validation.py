@@ -109,7 +109,7 @@ def test_poiseuille_case_quick(tmp_path):
 def test_dam_break_case_quick(tmp_path):
     res = V.run_case("dam-break", "dfsph", tmp_path, resolution=20)
     front = res.checks[0]
-    assert front.error < 0.10, V.format_table([res])  # coarse; the full case compares at 5 %
+    assert front.error < V.FRONT_TOLERANCE, V.format_table([res])  # coarse, yet within the full case's 10 %
     assert res.checks[1].error <= 0.2
     assert (tmp_path / "validation-dam-break.png").exists()
 

@@ -17,7 +17,12 @@ the asked count within 5 %.
    interpreter, timed with perf_counter inside it (interpreter start-up excluded), once
    with an empty Numba cache (``NUMBA_CACHE_DIR`` = a new temporary folder) and again
    with that cache warm.
-4. Neighbour search scaling (2D): one ``update(x)`` of the thesis' all-pairs search
+4. Solvers side by side (no target): particle-steps/s of every solver on the same dam break
+   (the throughput table's smallest size per dimension, each solver with its own defaults:
+   kernel, support, adaptive step; muller2003 as in 1.), one window each, and the ratio to
+   muller2003. A step of the adaptive solvers covers a different dt, so the table also gives
+   particle-simulated-seconds per wall second.
+5. Neighbour search scaling (2D): one ``update(x)`` of the thesis' all-pairs search
    (:class:`~sphfluid.neighbors.BruteForceNeighbors`, serial) against the uniform grid
    (:class:`~sphfluid.neighbors.NeighborGrid`, parallel), fastest of several repeats.
 
@@ -67,6 +72,8 @@ SCALING_COUNTS = (800, 1600, 3200, 8000, 16000)
 QUICK_SCALING_COUNTS = (800, 1600, 3200)
 WARMUP_STEPS = 3
 THROUGHPUT_REPEATS = 3  # timed windows per throughput row; the verdict uses the median one
+#: the solvers of the side-by-side table (4.), muller2003 first: the others' ratios are to it
+COMPARE_SOLVERS = ("muller2003", "wcsph", "pcisph", "dfsph", "deltasph")
 
 Report = Callable[[str], None]
 
@@ -159,6 +166,50 @@ def measure_throughput(dim: int, target: int, min_wall: float, min_steps: int = 
                particle_steps_per_second=rate, median_particle_steps_per_second=sim.state.n / median,
                windows=[w[0] for w in windows], passed=rate >= THROUGHPUT_TARGET[dim])
     return row
+
+
+def build_for(dim: int, target: int, solver: str) -> Simulation:
+    """The dam break of :func:`build` (the same particles) for ``solver`` with its own defaults."""
+    if solver == SOLVER:
+        return build(dim, target)
+    scene = _scenes.load(SCENE, dim)
+    dx, _ = spacing_for(scene, target)
+    params = Params(scene.dim, scene.parameters, solver)
+    params.set("particle_spacing", dx)
+    return Simulation(scene, params, solver)
+
+
+def measure_solvers(dim: int, target: int, min_wall: float, solvers=COMPARE_SOLVERS) -> list[dict]:
+    """Particle-steps/s and particle-simulated-seconds per wall second of each solver, one window each
+    (after the warm-up steps), on the same scene and particles; ``ratio``: to the first solver's."""
+    rows = []
+    for name in solvers:
+        sim = build_for(dim, target, name)
+        row = {"dim": dim, "solver": name, "particles": sim.state.n}
+        try:
+            for _ in range(WARMUP_STEPS):
+                sim.step()
+            t_start = sim.time
+            steps, t0 = 0, time.perf_counter()
+            while True:
+                sim.step()
+                steps += 1
+                wall = time.perf_counter() - t0
+                if wall >= min_wall and steps >= 5:
+                    break
+        except UnstableSimulation as exc:
+            row["error"] = f"unstable: {exc.message}"
+            rows.append(row)
+            continue
+        simulated = sim.time - t_start
+        row.update(steps=steps, wall=wall, particle_steps_per_second=sim.state.n * steps / wall,
+                   mean_dt=simulated / steps, particle_seconds_per_second=sim.state.n * simulated / wall)
+        rows.append(row)
+    base = rows[0].get("particle_steps_per_second") if rows else None
+    for row in rows:
+        if base and "particle_steps_per_second" in row:
+            row["ratio"] = row["particle_steps_per_second"] / base
+    return rows
 
 
 def linear_cost(rows: list[dict]) -> list[dict]:
@@ -338,7 +389,26 @@ def run_all(quick: bool = False, dims=(2, 3), sizes=None, report: Report = print
     report(f"  later start (warm cache) {start['warm_seconds']:6.2f} s   target <= {WARM_START_TARGET:g} s  "
            f"{_verdict(start['warm_passed'])}   (whole process incl. interpreter: {start['warm_process_wall']:.2f} s)")
 
-    # 4. neighbour search scaling
+    # 4. solvers side by side
+    report("")
+    report("Solvers side by side (no target): the same dam break and particles, each solver's own defaults, "
+           f"one window of >= {min_wall:g} s")
+    report(f"  {'dim':>3}  {'solver':>10}  {'particles':>9}  {'steps':>5}  {'mean dt [s]':>11}  "
+           f"{'particle-steps/s':>16}  {'vs muller2003':>13}  {'particle-s/s':>12}")
+    compare = []
+    for dim in dims:
+        target = (sizes or (QUICK_SIZES if quick else FULL_SIZES)[dim])[0]
+        for r in measure_solvers(dim, target, min_wall):
+            compare.append(r)
+            if "error" in r:
+                report(f"  {dim:>2}D  {r['solver']:>10}  {r['particles']:>9}  {r['error']}")
+                continue
+            report(f"  {dim:>2}D  {r['solver']:>10}  {r['particles']:>9}  {r['steps']:>5}  {r['mean_dt']:>11.2e}  "
+                   f"{r['particle_steps_per_second']:>16.3e}  {r.get('ratio', float('nan')):>13.2f}  "
+                   f"{r['particle_seconds_per_second']:>12.0f}")
+    results["solvers"] = compare
+
+    # 5. neighbour search scaling
     report("")
     report("Neighbour search, 2D dam break, h = 2 dx: one update(x), fastest of repeats "
            "(all-pairs serial, grid parallel)")

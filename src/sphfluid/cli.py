@@ -11,7 +11,7 @@
     sphfluid bench [--quick] [--json FILE] [--dim 2|3] [--sizes N ...]
     sphfluid view [SCENE] [--dim 2|3] [--set key=value]... [--benchmark-frames N]
     sphfluid sweep SWEEP.toml [--scheduler ADDRESS] [--workers N] [--out DIR]
-    sphfluid validate [CASE...] [--solver NAME] [--out DIR]
+    sphfluid validate [CASE...] [--solver NAME] [--out DIR] [--resolution N] [--compare-dfsph]
     sphfluid start [--out DIR]     the main job: the viewer with a display, else a headless
                                    dam break writing a video and a ParaView series
     sphfluid --version
@@ -198,8 +198,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="timed windows per throughput row, each on a fresh run; the verdict uses the median "
                             "(default 3, 1 with --quick)")
     bench.add_argument("--solvers", nargs="+", metavar="NAME", default=None,
-                       help="instead: particle-simulated-seconds per wall second of these solvers on the 3D "
-                            "dam break of issue 5 (4 x 1.5 x 3 m tank, 1 m cube, dx 0.025 m; see docs/solvers.md)")
+                       help="instead: particle-simulated-seconds per wall second of these solvers on a 3D "
+                            "dam break (4 x 1.5 x 3 m tank, 1 m cube, dx 0.025 m; see docs/solvers.md)")
     bench.add_argument("--span", type=_positive_float, default=1.0, metavar="T",
                        help="with --solvers: simulated seconds to time (default 1.0)")
     bench.set_defaults(func=cmd_bench)
@@ -224,8 +224,13 @@ def build_parser() -> argparse.ArgumentParser:
                                           "against its reference and print quantity, error, tolerance (with its "
                                           "source) and pass/fail. Exit 0 when every check passes, 1 otherwise.")
     validate.add_argument("cases", nargs="*", metavar="CASE", help="cases to run (default: all)")
-    validate.add_argument("--solver", default="dfsph", help="solver for the cases (default dfsph)")
+    validate.add_argument("--solver", default=None,
+                          help="solver for the cases (default: each case's own; dfsph, lobovsky: deltasph)")
     validate.add_argument("--out", default="validation", help="folder for the PNG plots (default ./validation)")
+    validate.add_argument("--resolution", type=int, default=None, metavar="N",
+                          help="resolution of the cases that take one (particles across the column or tank)")
+    validate.add_argument("--compare-dfsph", action="store_true",
+                          help="lobovsky: also run dfsph on the case and report its smoothness beside")
     validate.set_defaults(func=cmd_validate)
 
     start = sub.add_parser("start", help="the main job: the viewer where there is a display, otherwise a "
@@ -467,9 +472,18 @@ def cmd_params(args) -> int:
 def cmd_validate(args) -> int:
     from . import validate as _validate  # noqa: PLC0415 - matplotlib loads only for this command
 
-    if args.solver not in _solvers.names():
+    if args.solver is not None and args.solver not in _solvers.names():
         raise CliError("--solver", args.solver, f"unknown solver; choose one of {', '.join(_solvers.names())}")
-    return _validate.main([*args.cases, "--solver", args.solver, "--out", args.out])
+    if args.resolution is not None and args.resolution < 4:
+        raise CliError("--resolution", str(args.resolution), "needs at least 4 particles across")
+    argv = [*args.cases, "--out", args.out]
+    if args.solver is not None:
+        argv += ["--solver", args.solver]
+    if args.resolution is not None:
+        argv += ["--resolution", str(args.resolution)]
+    if args.compare_dfsph:
+        argv.append("--compare-dfsph")
+    return _validate.main(argv)
 
 
 def _display_available() -> bool:

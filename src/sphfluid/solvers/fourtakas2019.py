@@ -113,7 +113,7 @@ from ..boundary.akinci2012 import VISC_EPS, boundary_sums_range
 from ..indexing import DIM_TAGS, U
 from ..params import Param, declare
 from ..physics.csf import colour_gradient_pass, curvature_pass, force_pass
-from ..physics.kernels_cubic import TINY, kernel_f_inv, kernel_w
+from ..physics.kernels_cubic import TINY, cohesion_w, kernel_f_inv
 from ..physics.sph_passes import gather_neighbours, neighbour_scratch, nonpressure_pass, normals_pass
 from .base import StepStats, gravity3
 from .pressure_base import ParticleSolver
@@ -177,10 +177,10 @@ def _adami_range(active, bf_start, bf_pair, bf_fluid, fb_w, x, bx, rho, p, gvec,
 
 @nb.njit(nogil=True, fastmath=True, cache=True, error_model="numpy")
 def _forces_range(x, v, mass, rho, p, nbr, nbr_count, period, h, kind, kw, c0, alpha, wall_alpha, delta, mu, gvec,
-                  rho0, bx, p_b, rho_b, fb_start, fb_idx, fb_g, a, drho, dim_tag, start, stop):
-    """One pair loop for continuity, density diffusion, pressure, artificial and laminar viscosity
-    (fluid pairs), then the boundary pairs: a += the pair accelerations, drho = D rho / Dt.
-    Returns the largest |a|^2 of the range."""
+                  rho0, gamma, c_coh, normals, bx, p_b, rho_b, fb_start, fb_idx, fb_g, a, drho, dim_tag, start, stop):
+    """One pair loop for continuity, density diffusion, pressure, artificial and laminar viscosity and,
+    with gamma > 0, [AAT13]'s cohesion and curvature (fluid pairs), then the boundary pairs:
+    a += the pair accelerations, drho = D rho / Dt. Returns the largest |a|^2 of the range."""
     dim = dim_tag.ndim  # a compile-time constant (sphfluid/indexing.py)
     xf = x.reshape(x.size)
     vf = v.reshape(v.size)
@@ -198,6 +198,11 @@ def _forces_range(x, v, mass, rho, p, nbr, nbr_count, period, h, kind, kw, c0, a
     amax = 0.0
     bd0, bd1, bd2, bw0, bw1, bw2, bm, brho = neighbour_scratch(nbr.shape[1])
     bp = np.empty(nbr.shape[1])
+    st = gamma > 0.0
+    nf = normals.reshape(normals.size)  # (n, 3) whatever the dimension
+    bn0 = np.zeros(nbr.shape[1])
+    bn1 = np.zeros(nbr.shape[1])
+    bn2 = np.zeros(nbr.shape[1])
     for i in range(start, stop):
         xi0 = x[i, 0]
         xi1 = x[i, 1]
@@ -217,6 +222,16 @@ def _forces_range(x, v, mass, rho, p, nbr, nbr_count, period, h, kind, kw, c0, a
                           period[1], period[2], bd0, bd1, bd2, bw0, bw1, bw2, bm, brho)
         for t in range(nc):
             bp[t] = p[U(nbrf[row + t])]
+        if st:
+            ni0 = normals[i, 0]
+            ni1 = normals[i, 1]
+            ni2 = normals[i, 2] if dim == 3 else 0.0
+            for t in range(nc):
+                un = U(3) * U(nbrf[row + t])
+                bn0[t] = ni0 - nf[un]
+                bn1[t] = ni1 - nf[un + U(1)]
+                if dim == 3:
+                    bn2[t] = ni2 - nf[un + U(2)]
         for t in range(nc):
             d0 = bd0[t]
             d1 = bd1[t]
@@ -247,6 +262,15 @@ def _forces_range(x, v, mass, rho, p, nbr, nbr_count, period, h, kind, kw, c0, a
             a0 += s * d0 + lam * w0
             a1 += s * d1 + lam * w1
             a2 += s * d2 + lam * w2
+            if st:
+                # [AAT13] as physics/sph_passes.py: -K_ij (gamma m_j C(r) x_ij / r + gamma (n_i - n_j)),
+                # K_ij = 2 rho0 / (rho_i + rho_j)
+                kij = 2.0 * rho0 * (dd * r * rhoj)
+                c = gamma * mj * cohesion_w(r, h, c_coh) * (dd * rhoj * sr)
+                c = c if r > 0.0 else 0.0
+                a0 -= kij * (c * d0 + gamma * bn0[t])
+                a1 -= kij * (c * d1 + gamma * bn1[t])
+                a2 -= kij * (c * d2 + gamma * bn2[t])
         for q in range(fb_start[i], fb_start[i + 1]):
             b = fb_idx[q]
             gq0 = fb_g[q, 0]
@@ -410,8 +434,9 @@ class DeltaSPH(ParticleSolver):
         pairs.take(self.bcount, written, b)
 
     def _external_accelerations(self, state, neighbors, params, forcing, out) -> None:
-        """Gravity, the walls' laminar viscosity, surface tension, adhesion, push/pull into ``out``; the
-        fluid pairs' laminar viscosity is in the fused force pass."""
+        """Gravity, the walls' laminar viscosity, adhesion, push/pull into ``out`` (and the CSF surface
+        tension); the fluid pairs' laminar viscosity and [AAT13]'s cohesion are in the fused force pass,
+        which reads the normals computed here."""
         kern = self.kernel(params)
         gamma, c_coh, beta, _ = self.surface_tension_coefficients(params)
         normals = self.buf("normals", state.n, 3)
@@ -419,11 +444,12 @@ class DeltaSPH(ParticleSolver):
         if gamma > 0.0:
             normals_pass(state.x, state.mass, state.rho, neighbors.nbr, neighbors.nbr_count, self.period, kern,
                          normals)
-        # a pair cache marker (pv of length 2) with fluid viscosity 0: the shared pass then runs no fluid
-        # pair loop unless the cohesion needs one
+        self.normals = normals
+        # a pair cache marker (pv of length 2) with fluid viscosity and cohesion 0: the shared pass then runs
+        # no fluid pair loop
         marker = (np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.int32), np.zeros(2, dtype=np.float32))
         nonpressure_pass(state.x, state.v, state.mass, state.rho, neighbors.nbr, neighbors.nbr_count, self.period,
-                         kern, params.rest_density, 0.0, mu * params.boundary_viscosity, self.bvisc, normals, gamma,
+                         kern, params.rest_density, 0.0, mu * params.boundary_viscosity, self.bvisc, normals, 0.0,
                          c_coh, self.badh, beta, gravity3(params),
                          forcing.packed(params.interaction_radius, params.interaction_strength), out, marker)
         if params.csf_surface_tension and params.surface_tension > 0.0:
@@ -459,10 +485,12 @@ class DeltaSPH(ParticleSolver):
         kern = self.kernel(params)
         mu = params.viscosity / self.laplacian_normalisation(params) if params.viscosity > 0 else 0.0
         alpha = params.artificial_viscosity
+        gamma, c_coh, _, _ = self.surface_tension_coefficients(params)
         parts = parallel.run(_forces_range, n, state.x, state.v, state.mass, state.rho, p, neighbors.nbr,
                              neighbors.nbr_count, self.period, kern.h, kern.kind, kern.w_norm, c0, alpha,
-                             alpha * params.boundary_viscosity, params.density_diffusion, mu, g, rho0, b.x, p_b,
-                             rho_b, pr.fb_start, pr.fb_idx, pr.fb_g, a, drho, DIM_TAGS[self.dim])
+                             alpha * params.boundary_viscosity, params.density_diffusion, mu, g, rho0, gamma, c_coh,
+                             self.normals, b.x, p_b, rho_b, pr.fb_start, pr.fb_idx, pr.fb_g, a, drho,
+                             DIM_TAGS[self.dim])
         return p, math.sqrt(max(parts)) if parts else 0.0
 
     def step(self, state, neighbors, params, dt, forcing):
