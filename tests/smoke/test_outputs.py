@@ -1,9 +1,8 @@
 """Output formats: every file read back with an independent reader.
 
-VTK through the ``vtk`` package when installed (ParaView's own readers), else meshio,
-and the .pvd parsed as XML; PLY through plyfile; HDF5 through h5py; MP4/GIF through
-imageio. Each writer gets the same frames, whose fields (in particle-id order, plus a
-solver-owned scalar and vector set from the id) are recorded at write time and
+VTK (.vtu and the .pvd) parsed with xml.etree and decoded here (meshio wrote them); PLY
+through plyfile; HDF5 through h5py; MP4/GIF through imageio. Each writer gets the same
+frames, whose fields (in particle-id order, plus a solver-owned scalar and vector set from the id) are recorded at write time and
 compared with what comes back. Coarse particles (2D dx 0.05, 3D dx 0.06) keep it fast.
 """
 
@@ -112,70 +111,152 @@ def test_missing_package_is_a_clear_error(monkeypatch, tmp_path):
 
 # --- VTK -------------------------------------------------------------------------------------
 
-def _read_vtu(path: Path):
-    """(points (n, 3), cell types (n,), {name: array}) through vtk if present, else meshio."""
-    try:
-        import vtk
-        from vtk.util.numpy_support import vtk_to_numpy
-    except ImportError:
-        vtk = None
-    if vtk is not None:
-        reader = vtk.vtkXMLUnstructuredGridReader()
-        reader.SetFileName(str(path))
-        reader.Update()
-        grid = reader.GetOutput()
-        pts = vtk_to_numpy(grid.GetPoints().GetData())
-        types = np.array([grid.GetCellType(i) for i in range(grid.GetNumberOfCells())])
-        pd = grid.GetPointData()
-        data = {pd.GetArrayName(i): vtk_to_numpy(pd.GetArray(i)) for i in range(pd.GetNumberOfArrays())}
-        return pts, types, data
-    import meshio
+_VTK_TYPES = {"Int8": "<i1", "UInt8": "<u1", "Int16": "<i2", "UInt16": "<u2", "Int32": "<i4", "UInt32": "<u4",
+              "Int64": "<i8", "UInt64": "<u8", "Float32": "<f4", "Float64": "<f8"}
 
-    m = meshio.read(path)
-    assert [c.type for c in m.cells] == ["vertex"]
-    return m.points, np.ones(len(m.cells[0].data), int), dict(m.point_data)
+
+def _decode_data_array(el, compressed: bool, header: str) -> np.ndarray:
+    """One <DataArray> of a VTK XML file, decoded with the standard library and NumPy only.
+
+    VTK's file-format documentation: format="ascii" is whitespace-separated numbers;
+    format="binary" is base64 of a header (integers of header_type) followed by the data.
+    Uncompressed, the header is the data's byte count, encoded together with the data;
+    with vtkZLibDataCompressor (meshio's default) it is [number of blocks, block size,
+    last block's size, each block's compressed size], base64-encoded on its own, followed
+    by the base64 of the zlib-compressed blocks.
+    """
+    import base64
+    import zlib
+
+    dtype = np.dtype(_VTK_TYPES[el.get("type")])
+    ncomp = int(el.get("NumberOfComponents", "1"))
+    text = "".join((el.text or "").split())
+    fmt = el.get("format")
+    if fmt == "ascii":
+        flat = np.array((el.text or "").split(), dtype=dtype)
+    elif fmt == "binary":
+        hdt = np.dtype("<u8" if header == "UInt64" else "<u4")
+        if compressed:
+            first = base64.b64decode(text[:(hdt.itemsize * 4 + 2) // 3 * 4])  # holds the block count
+            nblocks = int(np.frombuffer(first[:hdt.itemsize], hdt)[0])
+            hlen = -(-(3 + nblocks) * hdt.itemsize // 3) * 4  # base64 characters of the header
+            head = np.frombuffer(base64.b64decode(text[:hlen]), hdt)[:3 + nblocks]
+            raw = base64.b64decode(text[hlen:])
+            parts, at = [], 0
+            for size in head[3:]:
+                parts.append(zlib.decompress(raw[at:at + int(size)]))
+                at += int(size)
+            data = b"".join(parts)
+            assert len(data) == (nblocks - 1) * int(head[1]) + int(head[2] or head[1]) if nblocks else len(data) == 0
+        else:
+            raw = base64.b64decode(text)
+            nbytes = int(np.frombuffer(raw[:hdt.itemsize], hdt)[0])
+            data = raw[hdt.itemsize:hdt.itemsize + nbytes]
+        flat = np.frombuffer(data, dtype)
+    else:
+        raise AssertionError(f"DataArray format {fmt!r} is not one this reader knows")
+    return flat.reshape(-1, ncomp) if ncomp > 1 else flat
+
+
+def _read_vtu(path: Path):
+    """(points (n, 3), connectivity, offsets, cell types, {name: array}) of a .vtu, parsed with
+    xml.etree and decoded here: independent of meshio, which wrote it."""
+    root = ET.parse(path).getroot()
+    assert root.get("type") == "UnstructuredGrid" and root.get("byte_order") == "LittleEndian"
+    compressed = root.get("compressor") is not None
+    if compressed:
+        assert root.get("compressor") == "vtkZLibDataCompressor"
+    header = root.get("header_type", "UInt32")
+    pieces = root.findall("./UnstructuredGrid/Piece")
+    assert len(pieces) == 1
+    piece = pieces[0]
+
+    def arrays(section):
+        return {el.get("Name"): _decode_data_array(el, compressed, header) for el in piece.find(section)}
+
+    pts = arrays("Points")
+    assert len(pts) == 1
+    pts = next(iter(pts.values()))
+    cells = arrays("Cells")
+    data = arrays("PointData")
+    assert pts.shape[0] == int(piece.get("NumberOfPoints"))
+    assert cells["types"].shape[0] == int(piece.get("NumberOfCells"))
+    return pts, cells["connectivity"], cells["offsets"], cells["types"], data
+
+
+def _read_pvd(path: Path) -> list[tuple[float, str]]:
+    """(time, file) of each DataSet of a ParaView collection, parsed with xml.etree."""
+    root = ET.parse(path).getroot()
+    assert root.get("type") == "Collection"
+    return [(float(d.get("timestep")), d.get("file")) for d in root.iter("DataSet")]
 
 
 def test_vtk_series(written):
     _needs("vtk")
     vdir = written["dir"] / "vtk"
-    root = ET.parse(vdir / "particles.pvd").getroot()
-    assert root.get("type") == "Collection"
-    sets = list(root.iter("DataSet"))
+    sets = _read_pvd(vdir / "particles.pvd")
     assert len(sets) == N_FRAMES
-    times = [float(d.get("timestep")) for d in sets]
-    assert times == pytest.approx([f["time"] for f in written["frames"]])
+    times = [t for t, _ in sets]
+    assert times == [f["time"] for f in written["frames"]]  # repr() of a float reads back exactly
     assert times == sorted(times) and times[-1] > 0
+    assert [name for _, name in sets] == [f"frame_{f['index']:05d}.vtu" for f in written["frames"]]
     dim = written["dim"]
-    for d, rec in zip(sets, written["frames"]):
-        pts, types, data = _read_vtu(vdir / d.get("file"))
+    for (_, name), rec in zip(sets, written["frames"]):
+        pts, conn, offsets, types, data = _read_vtu(vdir / name)
         n = rec["x"].shape[0]
-        assert pts.shape == (n, 3)
-        assert np.all(types == 1)  # VTK_VERTEX
-        np.testing.assert_allclose(pts[:, :dim], rec["x"])
+        assert pts.shape == (n, 3) and pts.dtype == np.float64
+        np.testing.assert_array_equal(types, 1)  # VTK_VERTEX
+        np.testing.assert_array_equal(conn, np.arange(n))  # one vertex cell per particle, in order
+        np.testing.assert_array_equal(offsets, np.arange(1, n + 1))
+        # float64 written as binary: the bits come back
+        np.testing.assert_array_equal(pts[:, :dim], rec["x"])
         if dim == 2:
             assert np.all(pts[:, 2] == 0)
-        for name in ("v", "a", "rho", "p", "mass", "id", "alpha", "normal", "speed"):
-            assert name in data, f"{name} missing from point data"
+        for field in ("v", "a", "rho", "p", "mass", "id", "alpha", "normal", "speed"):
+            assert field in data, f"{field} missing from point data"
         assert data["v"].shape == (n, 3)
-        np.testing.assert_allclose(data["v"][:, :dim], rec["v"])
-        np.testing.assert_allclose(data["rho"], rec["rho"])
-        np.testing.assert_allclose(data["p"], rec["p"])
+        np.testing.assert_array_equal(data["v"][:, :dim], rec["v"])
+        np.testing.assert_array_equal(data["a"][:, :dim], rec["a"])
+        if dim == 2:
+            assert np.all(data["v"][:, 2] == 0) and np.all(data["normal"][:, 2] == 0)
+        for field in ("rho", "p", "mass"):
+            np.testing.assert_array_equal(data[field], rec[field])
         np.testing.assert_array_equal(data["id"], np.arange(n))  # particle-id order
-        np.testing.assert_allclose(data["alpha"], 0.5 * np.arange(n))
-        np.testing.assert_allclose(data["normal"][:, :dim], rec["normal"])
-        np.testing.assert_allclose(data["speed"], np.linalg.norm(rec["v"], axis=1))
+        np.testing.assert_array_equal(data["alpha"], 0.5 * np.arange(n))
+        np.testing.assert_array_equal(data["normal"][:, :dim], rec["normal"])
+        np.testing.assert_allclose(data["speed"], np.linalg.norm(rec["v"], axis=1), rtol=1e-15)
+
+
+def test_vtu_reader_decodes_each_data_array_format(tmp_path):
+    """The reader above against hand-made files in the three encodings (not written by meshio)."""
+    import base64
+    import zlib
+
+    vals = np.array([1.5, -2.25, 3e-300, 7.0])
+    raw = vals.astype("<f8").tobytes()
+    hdr = np.array([len(raw)], "<u4").tobytes()
+    comp = zlib.compress(raw)
+    zhead = np.array([1, len(raw), len(raw), len(comp)], "<u4").tobytes()
+    bodies = {
+        "ascii": ("", "format=\"ascii\"", " ".join(repr(float(v)) for v in vals)),
+        "binary": ("", "format=\"binary\"", base64.b64encode(hdr + raw).decode()),
+        "zlib": (" compressor=\"vtkZLibDataCompressor\"", "format=\"binary\"",
+                 base64.b64encode(zhead).decode() + base64.b64encode(comp).decode()),
+    }
+    for kind, (compressor, fmt, body) in bodies.items():
+        root = ET.fromstring(f'<VTKFile type="UnstructuredGrid" byte_order="LittleEndian"{compressor}>'
+                             f'<DataArray type="Float64" Name="rho" {fmt}>{body}</DataArray></VTKFile>')
+        got = _decode_data_array(root.find("DataArray"), bool(compressor), "UInt32")
+        np.testing.assert_array_equal(got, vals, err_msg=kind)
 
 
 def test_vtk_resume_keeps_earlier_frames_and_drops_rewritten_ones(tmp_path):
     _needs("vtk")
-    from sphfluid.io.vtk import read_pvd
-
     sim = make_sim(2)
     write_frames(sim, ["vtk"], tmp_path, n_frames=4, close=False)  # killed: no close
     # resumed from frame 2: frames 0, 1 stay, 2 and on are rewritten, 3 is gone
     write_frames(sim, ["vtk"], tmp_path, n_frames=1, first=2)
-    entries = read_pvd(tmp_path / "vtk" / "particles.pvd")
+    entries = _read_pvd(tmp_path / "vtk" / "particles.pvd")
     assert [e[1] for e in entries] == ["frame_00000.vtu", "frame_00001.vtu", "frame_00002.vtu"]
     assert entries[2][0] == pytest.approx(sim.state.time - STEPS_BETWEEN * sim.params.time_step)
 
@@ -417,6 +498,145 @@ def test_full_disk_keeps_earlier_frames(fmt, target, tmp_path, monkeypatch):
         with np.load(tmp_path / "frames" / "frame_00001.npz") as z:
             assert z["x"].shape == sim.state.x.shape
     if fmt == "vtk":
-        from sphfluid.io.vtk import read_pvd
+        assert [e[1] for e in _read_pvd(tmp_path / "vtk" / "particles.pvd")] == ["frame_00000.vtu", "frame_00001.vtu"]
 
-        assert [e[1] for e in read_pvd(tmp_path / "vtk" / "particles.pvd")] == ["frame_00000.vtu", "frame_00001.vtu"]
+
+# --- probes.csv, gauges.csv and their HDF5 groups (io/sensors.py) -------------------------------------
+
+SENSOR_SCENE = """\
+dimension = 2
+solver = "dfsph"
+end_time = 1.0
+[domain]
+lower = [0.0, 0.0]
+upper = [0.2, 0.4]
+[[fluid]]
+shape = "box"
+lower = [0.0, 0.0]
+upper = [0.2, 0.12]
+[parameters]
+particle_spacing = 0.02
+[[probe]]
+name = "wall p1"
+point = [0.0, 0.03]
+quantity = ["pressure", "velocity"]
+[[probe]]
+name = "air"
+point = [0.1, 0.35]
+quantity = "speed"
+[[probe]]
+name = "fast"
+point = [0.1, 0.05]
+quantity = "density"
+rate = 250.0
+[[gauge]]
+name = "h1"
+start = [0.1, 0.0]
+end = [0.1, 0.4]
+every = 2
+"""
+
+
+def _sensor_sim():
+    from sphfluid.scenes import loads  # noqa: PLC0415
+
+    return sphfluid.Simulation(loads(SENSOR_SCENE, source="sensors.toml"))
+
+
+def _csv(path: Path) -> tuple[list[str], list[list[str]]]:
+    import csv  # noqa: PLC0415
+
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], rows[1:]
+
+
+def test_probe_and_gauge_series_in_the_run_folder(tmp_path):
+    _needs("hdf5")
+    import h5py  # noqa: PLC0415
+
+    from sphfluid.io.run import run_headless  # noqa: PLC0415
+
+    sim = _sensor_sim()
+    res = run_headless(sim, tmp_path / "run", steps=30, formats=["npz", "hdf5"])
+    assert res.status == "completed"
+    header, rows = _csv(tmp_path / "run" / "probes.csv")
+    assert header == ["time_s", "step", "wall_p1_pressure_Pa", "wall_p1_velocity_x_m/s", "wall_p1_velocity_y_m/s",
+                      "air_speed_m/s", "fast_density_kg/m^3"]
+    assert [int(r[1]) for r in rows] == list(range(31))  # every step by default, step 0 included
+    assert all(r[5] == "nan" for r in rows)  # a point in the air: NaN, not 0
+    # the last row is what the API reads off the final state
+    last = [float(c) for c in rows[-1][2:5]]
+    np.testing.assert_allclose(last[0], sim.probe([[0.0, 0.03]], "pressure")[0], rtol=1e-15)
+    np.testing.assert_allclose(last[1:], sim.probe([[0.0, 0.03]], "velocity")[0], rtol=1e-15)
+    # rate = 250 Hz: the first step at or past each multiple of 4 ms, and only those
+    times = np.array([float(r[0]) for r in rows])
+    sampled = [r[6] != "" for r in rows]
+    expected = [k == 0 or np.floor(times[k] * 250 + 1e-9) > np.floor(times[k - 1] * 250 + 1e-9)
+                for k in range(len(rows))]
+    assert sampled == expected and 1 < sum(sampled) < len(rows)
+    for r, s in zip(rows, sampled):
+        if s:
+            assert 900.0 < float(r[6]) < 1100.0
+    from sphfluid.io.sensors import read_series  # noqa: PLC0415
+
+    h2, arr = read_series(tmp_path / "run" / "probes.csv")  # the helper: empty cells and nan both NaN
+    assert h2 == header and arr.shape == (31, 7)
+    assert np.isnan(arr[:, 5]).all() and np.isnan(arr[:, 6]).sum() == len(rows) - sum(sampled)
+    gheader, grows = _csv(tmp_path / "run" / "gauges.csv")
+    assert gheader == ["time_s", "step", "h1_level_m"]
+    assert [int(r[1]) for r in grows] == list(range(0, 31, 2))
+    for r in grows:  # a still tank: the fill height within the lattice spacing
+        assert abs(float(r[2]) - 0.12) < 0.02
+    with h5py.File(tmp_path / "run" / "particles.h5") as f:
+        p = f["probes/wall_p1"]
+        assert p["pressure"].attrs["unit"] == "Pa" and p["velocity"].attrs["unit"] == "m/s"
+        assert p["velocity"].shape == (31, 2) and p["time"].attrs["unit"] == "s"
+        np.testing.assert_array_equal(p["pressure"][:], [float(r[2]) for r in rows])
+        np.testing.assert_array_equal(p["step"][:], np.arange(31))
+        np.testing.assert_array_equal(p.attrs["point"], [0.0, 0.03])
+        fast = f["probes/fast"]
+        assert fast["density"].attrs["unit"] == "kg/m^3" and fast.attrs["rate_Hz"] == 250.0
+        assert fast["density"].shape == (sum(sampled),)
+        assert np.all(np.isnan(f["probes/air/speed"][:]))
+        g = f["gauges/h1"]
+        assert g["level"].attrs["unit"] == "m"
+        np.testing.assert_array_equal(g["level"][:], [float(r[2]) for r in grows])
+        np.testing.assert_array_equal(g.attrs["start"], [0.1, 0.0])
+
+
+def test_resume_continues_the_series_without_duplicates_or_gaps(tmp_path):
+    """A run stopped without a new checkpoint (the rows after its last checkpoint are on disk, the
+    last one torn by the kill) and resumed writes the uninterrupted run's series, byte for byte."""
+    _needs("hdf5")
+    import h5py  # noqa: PLC0415
+
+    from sphfluid.io.run import resume_headless, run_headless  # noqa: PLC0415
+
+    ref = run_headless(_sensor_sim(), tmp_path / "ref", steps=40, formats=["hdf5"], checkpoint_every=10)
+    assert ref.status == "completed"
+
+    class StopAt25:
+        def update(self, sim):
+            if sim.step_count == 25:
+                raise KeyboardInterrupt  # a second Ctrl-C: no checkpoint of this state
+
+        def close(self):
+            pass
+
+    run = tmp_path / "run"
+    first = run_headless(_sensor_sim(), run, steps=40, formats=["hdf5"], checkpoint_every=10, progress=StopAt25())
+    assert first.status == "interrupted"
+    _, rows = _csv(run / "probes.csv")
+    assert int(rows[-1][1]) == 25  # rows past the checkpoint (step 20) are on disk
+    with open(run / "gauges.csv", "a") as fh:
+        fh.write("0.0421,2")  # a row torn by a kill
+    again = resume_headless(run)
+    assert again.status == "completed"
+    for name in ("probes.csv", "gauges.csv"):
+        assert (run / name).read_bytes() == (tmp_path / "ref" / name).read_bytes(), name
+    _, rows = _csv(run / "probes.csv")
+    assert [int(r[1]) for r in rows] == list(range(41))
+    with h5py.File(run / "particles.h5") as f, h5py.File(tmp_path / "ref" / "particles.h5") as g:
+        for key in ("probes/wall_p1/pressure", "probes/fast/step", "gauges/h1/level"):
+            np.testing.assert_array_equal(f[key][:], g[key][:])
