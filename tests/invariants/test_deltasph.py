@@ -183,7 +183,8 @@ def test_momentum_conserved_in_a_periodic_box():
     """No gravity, no walls: the pair forces are antisymmetric, so the total momentum changes by round-off
     only. Bound: each pair term is evaluated twice (from i and from j) with relative error <= K eps for a
     chain of K ~ 40 operations (Higham, Accuracy and Stability, Lemma 3.1, gamma_K), so per step
-    |dP| <= kick * 2 K eps sum_ij m_i |a_ij| + eps sum_i m_i |v_i| (the velocity update's own rounding)."""
+    |dP| <= (sum of the step's kicks) 2 K eps sum_ij m_i |a_ij| + 4 eps sum_i m_i |v_i| (the update's own
+    four roundings); the pair sums a' of the previous step enter through dt'/2 as well (counted with a)."""
     dx = 0.02
     L = 0.32
     sim = sphfluid.Simulation(scene(2, (L, L), (0.0, 0.0), (L, L), particle_spacing=dx, gravity=[0.0, 0.0],
@@ -192,23 +193,23 @@ def test_momentum_conserved_in_a_periodic_box():
     rng = np.random.default_rng(7)
     s = sim.state
     s.v[:] = rng.normal(0.0, 0.3, s.v.shape)
-    sim.solver.initialize_fields(s, sim.grid, sim.params)  # v_half, rho_half from the new velocities
     _LAP[2] = sim.solver.laplacian_normalisation(sim.params)
     K = 40
-    P0 = (s.mass[:, None] * s.extra["v_half"]).sum(axis=0)
+    P0 = (s.mass[:, None] * s.v).sum(axis=0)
     bound = 0.0
     for _ in range(30):
-        vh_before = s.extra["v_half"].copy()
-        p_now = sim.solver.buf("p_probe", s.n)
-        p_now[:] = np.maximum(sim.solver.stiffness(sim.params) * ((s.rho / 1000.0) ** 7 - 1), 0.0)
+        v_before = s.v.copy()
+        p_now = np.maximum(sim.solver.stiffness(sim.params) * ((s.rho / 1000.0) ** 7 - 1), 0.0)
         acc, _ = pair_terms(s.x, s.v, s.mass, s.rho, p_now, sim.params, sim.solver.sound_speed(sim.params),
                             period=np.array([L, L]))
         prev = sim.solver._last_dt
         st = sim.step()
-        kick = 0.5 * (prev + st.dt)
-        bound += kick * 2 * K * EPS * float((s.mass[:, None, None] * np.abs(acc)).sum()) \
-            + EPS * float((s.mass[:, None] * np.abs(vh_before)).sum())
-    P1 = (s.mass[:, None] * s.extra["v_half"]).sum(axis=0)
+        # the velocity update v - dt'/2 a' + (dt' + dt)/2 a + dt/2 a: the pair sums enter with (dt' + dt)/2 + dt/2
+        # and dt'/2, each rounding once more per operation (4 of them)
+        weight = 0.5 * (prev + st.dt) + 0.5 * st.dt + 0.5 * prev
+        bound += weight * 2 * K * EPS * float((s.mass[:, None, None] * np.abs(acc)).sum()) \
+            + 4 * EPS * float((s.mass[:, None] * np.abs(v_before)).sum())
+    P1 = (s.mass[:, None] * s.v).sum(axis=0)
     assert np.abs(P1 - P0).max() <= bound
     assert bound < 1e-9 * float((s.mass[:, None] * np.abs(s.v)).sum())  # the bound is round-off, not slack
 

@@ -79,19 +79,20 @@ the fluid onto the wall. The wall thus carries the fluid's pressure plus the hyd
 rise across the gap, and the force on the fluid is smooth where the fluid lies on it.
 
 Time integration: leapfrog kick-drift-kick with one force evaluation per step ([M05] sect. 9;
-velocity Verlet for the positions). State of step n: x^n, v^(n-1/2), rho^(n-1/2) (the state
-fields ``v_half``, ``rho_half``), the last step dt'. The forces are evaluated at x^n with the
-predicted v^n = v^(n-1/2) + dt'/2 a^(n-1) and rho^n (what ``state.v``, ``state.rho`` hold
-between steps), then
+velocity Verlet for the positions). Between steps the state holds x^n and the predictions
+v^n = v^(n-1/2) + dt'/2 a^(n-1) (``state.v``) and rho^n (``state.rho``), with a^(n-1) (``state.a``),
+D^(n-1) (the state field ``drho``) and the last step dt'. A step evaluates a^n and D^n at x^n, v^n,
+rho^n and then
 
-    v^(n+1/2) = v^(n-1/2) + (dt' + dt)/2 a^n,    rho^(n+1/2) = rho^(n-1/2) + (dt' + dt)/2 D^n,
+    v^(n+1/2) = (v^n - dt'/2 a^(n-1)) + (dt' + dt)/2 a^n,   rho^(n+1/2) = (rho^n - dt'/2 D^(n-1)) + (dt' + dt)/2 D^n,
     x^(n+1) = x^n + dt v^(n+1/2),
-    v^(n+1) ~ v^(n+1/2) + dt/2 a^n,              rho^(n+1) ~ rho^(n+1/2) + dt/2 D^n  (predicted).
+    v^(n+1) ~ v^(n+1/2) + dt/2 a^n,                          rho^(n+1) ~ rho^(n+1/2) + dt/2 D^n  (predicted).
 
 For forces that depend on positions only this is the (symplectic, time-reversible) velocity
 Verlet scheme, second order; the velocity- and density-dependent parts read the predictions,
-whose O(dt^2) error keeps the scheme second order [M05]. The first step starts from the
-initial v and rho (dt' = 0). ``state.v`` is the predicted velocity at the state's time.
+whose O(dt^2) error keeps the scheme second order [M05]. The half-step values are recovered
+from the state rather than stored, so a velocity or density set from outside (the viewer, a
+script) is the one the next step starts from. The first step has dt' = 0.
 
 Initial density: hydrostatic, p = rho0 |g| d with d the depth below the top of the fluid in
 the same lattice column along gravity (plus dx/2), rho from the equation of state: a column
@@ -303,14 +304,17 @@ def _forces_range(x, v, mass, rho, p, nbr, nbr_count, period, h, kind, kw, c0, a
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
-def _kick_range(v_half, rho_half, a, drho, kick, half, v_new, rho_new, rho_pred, start, stop):
-    """v_new = v_half + kick a; rho_new = rho_half + kick drho, rho_pred = rho_new + half drho."""
+def _kick_range(v, a_prev, rho, d_prev, a, drho, dt_prev, dt, v_new, rho_pred, start, stop):
+    """From the predictions v^n, rho^n: v^(n-1/2) = v^n - dt'/2 a^(n-1) (the same for rho), then
+    v_new = v^(n+1/2) = v^(n-1/2) + (dt' + dt)/2 a^n and rho_pred = rho^(n+1/2) + dt/2 D^n."""
     dim = a.shape[1]
+    hp = 0.5 * dt_prev
+    kick = 0.5 * (dt_prev + dt)
+    half = 0.5 * dt
     for i in range(start, stop):
         for d in range(dim):
-            v_new[i, d] = v_half[i, d] + kick * a[i, d]
-        rn = rho_half[i] + kick * drho[i]
-        rho_new[i] = rn
+            v_new[i, d] = (v[i, d] - hp * a_prev[i, d]) + kick * a[i, d]
+        rn = (rho[i] - hp * d_prev[i]) + kick * drho[i]
         rho_pred[i] = rn + half * drho[i]
 
 
@@ -376,18 +380,16 @@ class DeltaSPH(ParticleSolver):
     # --- fields -------------------------------------------------------------------------------------
     def prepare(self, state, params) -> None:
         super().prepare(state, params)
-        state.add_field("v_half", self.dim)
-        state.add_field("rho_half")
+        state.add_field("drho")
 
     def initialize_fields(self, state, grid, params) -> None:
-        """Hydrostatic density and pressure; v^(-1/2) = v^0, rho^(-1/2) = rho^0 (dt' = 0 on the first step)."""
+        """Hydrostatic density and pressure; D rho / Dt of the last step 0 (the first step has dt' = 0)."""
         self.ensure_boundary(params)
         rho, p = hydrostatic_density(state.x, params.particle_spacing, gravity3(params), params.rest_density,
                                      self.stiffness(params))
         state.rho[:] = rho
         state.p[:] = p
-        state.extra["v_half"][:] = state.v
-        state.extra["rho_half"][:] = rho
+        state.extra["drho"][:] = 0.0
 
     def boundary_pressure(self):
         """(x_b, V_b, p_b) of the boundary particles: positions (nb, dim), volumes (nb,), the wall pressure
@@ -498,22 +500,18 @@ class DeltaSPH(ParticleSolver):
         at x^n, then the leapfrog kick-drift (module doc); stability guard; commit."""
         n = state.n
         a = self.scratch("a", state.a)
-        drho = self.buf("drho", n)
+        drho = self.scratch("drho", state.extra["drho"])
         p, amax = self.accelerations(state, neighbors, params, forcing, a, drho)
-        kick = 0.5 * (self._last_dt + dt)
-        half = 0.5 * dt
         v_new = self.scratch("v", state.v)
-        rho_half = self.scratch("rho_half", state.extra["rho_half"])
         rho_pred = self.scratch("rho", state.rho)
-        parallel.run(_kick_range, n, state.extra["v_half"], state.extra["rho_half"], a, drho, kick, half, v_new,
-                     rho_half, rho_pred)
+        parallel.run(_kick_range, n, state.v, state.a, state.rho, state.extra["drho"], a, drho, self._last_dt, dt,
+                     v_new, rho_pred)
         stats = StepStats(dt=dt, max_speed=0.0, iterations=0)
         stats.extra["sound_speed"] = self.sound_speed(params)
-        # x^(n+1) = x^n + dt v^(n+1/2) with the clamp and the guard; then v_half <- v^(n+1/2) and the state's
-        # velocity <- the prediction v^(n+1/2) + dt/2 a^n (the clamp's reflection carried over)
-        self.finish(state, params, dt, rho_pred, v_new, stats, a=a, p=p, rho_half=rho_half)
-        np.copyto(state.extra["v_half"], state.v)
-        state.v += half * state.a
+        # x^(n+1) = x^n + dt v^(n+1/2) with the clamp and the guard; then the state's velocity becomes the
+        # prediction v^(n+1/2) + dt/2 a^n (with the clamp's reflection)
+        self.finish(state, params, dt, rho_pred, v_new, stats, a=a, p=p, drho=drho)
+        state.v += (0.5 * dt) * state.a
         self._p_b = self.buf("p_b_out", self.boundary.n)
         np.copyto(self._p_b, self.buf("p_b", self.boundary.n))
         self.last_accel_max = amax
