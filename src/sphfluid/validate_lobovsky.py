@@ -22,7 +22,8 @@ the interpolated fluid fraction along a vertical line crosses 0.5). Checks:
   3.5 <= T <= 5.5 (:func:`fluctuation`), at most 10 % of the mean at sensors 1 and 3 (the
   experiment's raw record: 0.7 % and 2.9 %; an engineering solver's wall pressure must be a
   signal, not noise);
-* water levels: the RMS error of h / H at H1-H4 over T <= 5.5 at most 0.03.
+* water levels: the RMS error of h / H at H1-H4 over T <= 5.5 at most 0.03 (:func:`level_rms`: the
+  time average over the simulation's steps, the experiment interpolated).
 
 The sensor-1 peak is reported, never checked: Lobovsky et al.'s point is that impact peaks
 scatter widely between repeats of the experiment. With ``compare_dfsph`` the same case is run
@@ -83,6 +84,19 @@ def window_mean(T: np.ndarray, p: np.ndarray, window=PLATEAU_WINDOW) -> float:
     return float(np.mean(p[sel])) if sel.any() else math.nan
 
 
+def level_rms(T: np.ndarray, h: np.ndarray, T_exp: np.ndarray, h_exp: np.ndarray, t_max: float = LEVEL_T_MAX) -> float:
+    """RMS over time of h - h_exp for T <= t_max: the time integral of the squared error over the
+    simulation's samples (each weighted by its step, so a one-step spike of spray over a gauge weighs
+    one step), the experiment's record (every ~0.01 in T) interpolated linearly between its samples."""
+    sel = T <= t_max
+    T, h = T[sel], h[sel]
+    if T.shape[0] < 2:
+        return math.nan
+    w = np.gradient(T)
+    e = h - np.interp(T, T_exp, h_exp)
+    return float(np.sqrt(np.sum(w * e * e) / np.sum(w)))
+
+
 def run_lobovsky(solver: str, resolution: int, t_end_T: float = LEVEL_T_MAX + 0.1, **kw):
     """Run the case; returns (T, p* (steps, 4), h/H (steps, 4), the Simulation)."""
     dx = H / resolution
@@ -130,11 +144,13 @@ def case_lobovsky(solver="deltasph", out=Path("."), resolution=60, compare_dfsph
         res.checks.append(Check(f"smoothness sensor {k + 1}: RMS about the 0.1-wide moving mean / mean",
                                 f, 0.10, "experiment's raw record: 0.7 % (sensor 1), 2.9 % (sensor 3)"))
     for k in range(4):
-        sel = exp_h["T"] <= LEVEL_T_MAX
-        h_sim = np.interp(exp_h["T"][sel], T, L[:, k])
-        rms = float(np.sqrt(np.mean((h_sim - exp_h[hcols[k]][sel]) ** 2)))
+        rms = level_rms(T, L[:, k], exp_h["T"], exp_h[hcols[k]])
         res.checks.append(Check(f"water level H{k + 1} (x = {GAUGE_X[k]} m): RMS error of h/H, T <= 5.5", rms, 0.03,
                                 "the brief's bound (gauge scatter between repeats is of this order)"))
+    valid = np.flatnonzero(np.isfinite(P[:, 0]))
+    if valid.shape[0]:
+        res.notes.append(f"sensor 1 reads the fluid from T = {T[valid[0]]:.3f} on (before: NaN, the probe's fluid "
+                         f"fraction below its validity limit; the arriving film is a few particles thick)")
     i_peak = int(np.nanargmax(P[:, 0]))
     res.metrics["sensor1_peak"] = float(P[i_peak, 0])
     res.metrics["sensor1_peak_T"] = float(T[i_peak])

@@ -264,3 +264,18 @@ def test_lobovsky_figures_of_the_experiment():
     assert [round(first_rise(T, d[c]), 3) for c in ("p1_y3mm", "p3_y30mm", "p4_y80mm")] == [2.444, 2.509, 2.754]
     assert [round(window_mean(T, d[c]), 3) for c in ("p1_y3mm", "p2_y15mm", "p3_y30mm", "p4_y80mm")] == \
         [0.671, 0.662, 0.589, 0.520]
+
+
+def test_level_rms_is_a_time_average():
+    """level_rms integrates over the simulation's samples: a constant offset gives itself, and a spike of
+    one step out of N weighs 1/N (not the weight of the nearest experimental sample)."""
+    from sphfluid.validate_lobovsky import level_rms
+
+    T_exp = np.linspace(0.0, 6.0, 61)
+    h_exp = 0.1 + 0.02 * T_exp
+    T = np.linspace(0.0, 5.5, 5501)
+    h = np.interp(T, T_exp, h_exp) + 0.02
+    assert level_rms(T, h, T_exp, h_exp) == pytest.approx(0.02, rel=1e-12)
+    h = np.interp(T, T_exp, h_exp)
+    h[2000] += 1.0  # one step of spray over the gauge, on an experimental sample time (T = 2.0)
+    assert level_rms(T, h, T_exp, h_exp) == pytest.approx(math.sqrt(1.0 / 5501), rel=0.01)
