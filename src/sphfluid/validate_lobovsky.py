@@ -173,6 +173,12 @@ def case_lobovsky(solver="deltasph", out=Path("."), resolution=60, compare_dfsph
             f"{100 * res.metrics[f'dfsph_fluctuation_sensor{k + 1}']:.1f} %" for k in range(4))
             + "; plateau " + ", ".join(f"{res.metrics[f'dfsph_plateau_sensor{k + 1}']:.3f}" for k in range(4))
             + f"; impact T = {first_rise(Td, Pd[:, 0]):.3f} ({simd.step_count} steps)")
+    # the raw records beside the plot: T, p* at sensors 1-4, h/H at H1-H4 (every step)
+    out.mkdir(parents=True, exist_ok=True)
+    arrays = {"T": T, "pressure": P, "level": L}
+    if dfsph is not None:
+        arrays.update(dfsph_T=dfsph[0], dfsph_pressure=dfsph[1], dfsph_level=dfsph[2])
+    np.savez_compressed(out / "validation-lobovsky.npz", **arrays)
     plt = pyplot()
     fig, ax = plt.subplots(2, 4, figsize=(16, 7))
     for k in range(4):

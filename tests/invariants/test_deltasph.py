@@ -279,3 +279,38 @@ def test_level_rms_is_a_time_average():
     h = np.interp(T, T_exp, h_exp)
     h[2000] += 1.0  # one step of spray over the gauge, on an experimental sample time (T = 2.0)
     assert level_rms(T, h, T_exp, h_exp) == pytest.approx(math.sqrt(1.0 / 5501), rel=0.01)
+
+
+def test_fused_cohesion_matches_the_shared_pass():
+    """The cohesion and curvature of [AAT13] summed in deltasph's force loop equal those of the shared
+    non-pressure pass (physics/sph_passes.py, itself checked in tests/invariants/test_solvers.py), and
+    its gathered normals those of normals_pass."""
+    from sphfluid.physics.sph_passes import nonpressure_pass, normals_pass
+    from sphfluid.solvers.base import gravity3
+
+    sim = blob_sim(2, seed=5)
+    s, pr, sol = sim.state, sim.params, sim.solver
+    kern = sol.kernel(pr)
+    pr.surface_tension = 0.5
+    a_st = np.zeros_like(s.x)
+    sol.accelerations(s, sim.grid, pr, Forcing(), a_st, np.zeros(s.n))
+    ref_n = np.zeros((s.n, 3))
+    normals_pass(s.x, s.mass, s.rho, sim.grid.nbr, sim.grid.nbr_count, sol.period, kern, ref_n)
+    np.testing.assert_allclose(sol.normals, ref_n, atol=1e-12 * np.abs(ref_n).max())
+    pr.surface_tension = 0.0
+    a_0 = np.zeros_like(s.x)
+    sol.accelerations(s, sim.grid, pr, Forcing(), a_0, np.zeros(s.n))
+    pr.surface_tension = 0.5
+    gamma, c_coh, _, _ = sol.surface_tension_coefficients(pr)
+    zero = np.zeros(s.n)
+    push = Forcing().packed(pr.interaction_radius, pr.interaction_strength)
+    ref = []
+    for gm in (gamma, 0.0):
+        out = np.zeros_like(s.x)
+        nonpressure_pass(s.x, s.v, s.mass, s.rho, sim.grid.nbr, sim.grid.nbr_count, sol.period, kern, pr.rest_density,
+                         0.0, 0.0, zero, ref_n, gm, c_coh, np.zeros((s.n, 3)), 0.0, gravity3(pr), push, out)
+        ref.append(out)
+    coh = a_st - a_0
+    ref_coh = ref[0] - ref[1]
+    assert np.abs(ref_coh).max() > 0.1  # the cohesion acts
+    np.testing.assert_allclose(coh, ref_coh, atol=1e-9 * np.abs(a_st).max())

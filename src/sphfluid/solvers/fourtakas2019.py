@@ -115,7 +115,7 @@ from ..indexing import DIM_TAGS, U
 from ..params import Param, declare
 from ..physics.csf import colour_gradient_pass, curvature_pass, force_pass
 from ..physics.kernels_cubic import TINY, cohesion_w, kernel_f_inv
-from ..physics.sph_passes import gather_neighbours, neighbour_scratch, nonpressure_pass, normals_pass
+from ..physics.sph_passes import gather_neighbours, neighbour_scratch, nonpressure_pass, wrap
 from .base import StepStats, gravity3
 from .pressure_base import ParticleSolver
 
@@ -212,7 +212,8 @@ def _forces_range(x, v, mass, rho, p, nbr, nbr_count, period, h, kind, kw, c0, a
         vi1 = v[i, 1]
         vi2 = v[i, 2] if dim == 3 else 0.0
         rhoi = rho[i]
-        pri = p[i] / (rhoi * rhoi)
+        inv_rhoi = 1.0 / rhoi
+        pri = p[i] * inv_rhoi * inv_rhoi
         a0 = 0.0
         a1 = 0.0
         a2 = 0.0
@@ -244,30 +245,35 @@ def _forces_range(x, v, mass, rho, p, nbr, nbr_count, period, h, kind, kw, c0, a
             r = math.sqrt(r2)
             rhoj = brho[t]
             mj = bm[t]
-            # one division for 1/r, 1/rho_j and 1/(rho_i + rho_j) (kernels_cubic.py)
+            # one division for 1/r, 1/rho_j, 1/(rho_i + rho_j) and the two regularised 1/r^2 (kernels_cubic.py)
             sr = rhoi + rhoj
-            dd = 1.0 / (r * rhoj * sr + TINY)
-            f = kernel_f_inv(r, dd * rhoj * sr, h, kind, kw)
-            inv_rhoj = dd * r * sr
+            ra = r2 + av_eps2
+            rm = r2 + mu_eps2
+            rs = r * rhoj * sr
+            dd = 1.0 / (rs * ra * rm + TINY)
+            f = kernel_f_inv(r, dd * rhoj * sr * ra * rm, h, kind, kw)
+            inv_rhoj = dd * r * sr * ra * rm
+            inv_ra = dd * rs * rm
+            inv_rm = dd * rs * ra
             vx = w0 * d0 + w1 * d1 + w2 * d2
             # continuity and diffusion with the hydrostatic correction [F19]: (x_ji . grad W_ij) / r^2 = -f
             rho_h = -c_h * (g0 * d0 + g1 * d1 + g2 * d2)
             dr += mj * f * (vx - c_dd * inv_rhoj * (rhoj - rhoi - rho_h))
             # pressure and Monaghan's viscosity (approaching pairs: a select, not a branch)
             s = pri + bp[t] * inv_rhoj * inv_rhoj
-            av = 2.0 * c_av * (dd * r * rhoj) * vx / (r2 + av_eps2)  # 1/rho_ij = 2/(rho_i + rho_j)
+            av = 2.0 * c_av * (dd * r * rhoj * ra * rm) * vx * inv_ra  # 1/rho_ij = 2/(rho_i + rho_j)
             s -= av if vx < 0.0 else 0.0
             s *= -mj * f
             # laminar viscosity [MFZ97] eq. (8)
-            lam = 2.0 * mu * mj * f * r2 * inv_rhoj / (rhoi * (r2 + mu_eps2))
+            lam = 2.0 * mu * inv_rhoi * mj * f * r2 * inv_rhoj * inv_rm
             a0 += s * d0 + lam * w0
             a1 += s * d1 + lam * w1
             a2 += s * d2 + lam * w2
             if st:
                 # [AAT13] as physics/sph_passes.py: -K_ij (gamma m_j C(r) x_ij / r + gamma (n_i - n_j)),
                 # K_ij = 2 rho0 / (rho_i + rho_j)
-                kij = 2.0 * rho0 * (dd * r * rhoj)
-                c = gamma * mj * cohesion_w(r, h, c_coh) * (dd * rhoj * sr)
+                kij = 2.0 * rho0 * (dd * r * rhoj * ra * rm)
+                c = gamma * mj * cohesion_w(r, h, c_coh) * (dd * rhoj * sr * ra * rm)
                 c = c if r > 0.0 else 0.0
                 a0 -= kij * (c * d0 + gamma * bn0[t])
                 a1 -= kij * (c * d1 + gamma * bn1[t])
@@ -301,6 +307,53 @@ def _forces_range(x, v, mass, rho, p, nbr, nbr_count, period, h, kind, kw, c0, a
         if m > amax:
             amax = m
     return amax
+
+
+@nb.njit(nogil=True, fastmath=True, cache=True, error_model="numpy")
+def _normals_range(x, mass, rho, nbr, nbr_count, period, h, kind, kw, out, dim_tag, start, stop):
+    """[AAT13]'s n_i = h sum_j m_j / rho_j grad W_ij (as physics/sph_passes.py's), over gathered
+    neighbours (the vectorisable form of the force pass); out is (n, 3)."""
+    dim = dim_tag.ndim
+    xf = x.reshape(x.size)
+    nbrf = nbr.reshape(nbr.size)
+    width = U(nbr.shape[1])
+    ud = U(dim)
+    bd0 = np.empty(nbr.shape[1])
+    bd1 = np.empty(nbr.shape[1])
+    bd2 = np.zeros(nbr.shape[1])
+    bq = np.empty(nbr.shape[1])
+    p0 = period[0]
+    p1 = period[1]
+    p2 = period[2]
+    for i in range(start, stop):
+        xi0 = x[i, 0]
+        xi1 = x[i, 1]
+        xi2 = x[i, 2] if dim == 3 else 0.0
+        row = U(i) * width
+        nc = U(nbr_count[i])
+        for t in range(nc):
+            j = U(nbrf[row + t])
+            u = ud * j
+            bd0[t] = wrap(xi0 - xf[u], p0)
+            bd1[t] = wrap(xi1 - xf[u + U(1)], p1)
+            if dim == 3:
+                bd2[t] = wrap(xi2 - xf[u + U(2)], p2)
+            bq[t] = mass[j] / rho[j]
+        n0 = 0.0
+        n1 = 0.0
+        n2 = 0.0
+        for t in range(nc):
+            d0 = bd0[t]
+            d1 = bd1[t]
+            d2 = bd2[t]
+            r = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+            f = bq[t] * kernel_f_inv(r, 1.0 / (r + TINY), h, kind, kw)
+            n0 += f * d0
+            n1 += f * d1
+            n2 += f * d2
+        out[i, 0] = h * n0
+        out[i, 1] = h * n1
+        out[i, 2] = h * n2 if dim == 3 else 0.0
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
@@ -444,8 +497,8 @@ class DeltaSPH(ParticleSolver):
         normals = self.buf("normals", state.n, 3)
         mu = params.viscosity / self.laplacian_normalisation(params) if params.viscosity > 0 else 0.0
         if gamma > 0.0:
-            normals_pass(state.x, state.mass, state.rho, neighbors.nbr, neighbors.nbr_count, self.period, kern,
-                         normals)
+            parallel.run(_normals_range, state.n, state.x, state.mass, state.rho, neighbors.nbr, neighbors.nbr_count,
+                         self.period, kern.h, kern.kind, kern.w_norm, normals, DIM_TAGS[self.dim])
         self.normals = normals
         # a pair cache marker (pv of length 2) with fluid viscosity and cohesion 0: the shared pass then runs
         # no fluid pair loop
