@@ -150,6 +150,11 @@ def test_bench_tiny(capsys, tmp_path):
     assert row["dim"] == 2 and row["particles"] > 0 and row["steps"] > 0
     assert row["particle_steps_per_second"] == pytest.approx(row["particles"] * row["steps"] / row["wall"])
     assert all(r["mismatched_particles"] == 0 for r in figures["scaling"])  # grid and all-pairs agree
+    # the solvers side by side: every solver on the same particles, ratios to muller2003's rate
+    rows = {r["solver"]: r for r in figures["solvers"]}
+    assert set(rows) == set(sphfluid.solvers.names()) and rows["muller2003"]["ratio"] == 1.0
+    assert len({r["particles"] for r in rows.values()}) == 1
+    assert rows["deltasph"]["particle_steps_per_second"] > 0 and "error" not in rows["deltasph"]
     assert f"figures written to {report}" in out
 
 
