@@ -117,3 +117,15 @@ def test_dam_break_case_quick(tmp_path):
 def test_main_rejects_unknown_case(capsys):
     assert V.main(["no-such-case"]) == 2
     assert "unknown case" in capsys.readouterr().err
+
+
+def test_lobovsky_case_quick(tmp_path):
+    # H/dx = 20 (the full case: 60): every check is computed and the records are written; the draining
+    # column's level at H1 is within the case's own 0.03 already (measured 0.014)
+    res = V.run_case("lobovsky", None, tmp_path, resolution=20)
+    assert len(res.checks) == 11 and all(np.isfinite(c.error) for c in res.checks), V.format_table([res])
+    h1 = next(c for c in res.checks if c.quantity.startswith("water level H1"))
+    assert h1.passed, V.format_table([res])
+    rec = np.load(tmp_path / "validation-lobovsky.npz")
+    assert rec["pressure"].shape == (rec["T"].shape[0], 4) and rec["level"].shape == (rec["T"].shape[0], 4)
+    assert (tmp_path / "validation-lobovsky.png").stat().st_size > 1000
