@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .guard import UnstableSimulation
 from .validate import G, CaseResult, Check, make_scene, make_simulation, pyplot, read_reference, save_plot
 
 H = 0.3  # m, the column height
@@ -113,13 +114,18 @@ def run_lobovsky(solver: str, resolution: int, t_end_T: float = LEVEL_T_MAX + 0.
     t_end = t_end_T / math.sqrt(G / H)
     scale = 1.0 / (params.get("rest_density", sim.params.rest_density) * G * H)
     rec_t, rec_p, rec_h = [], [], []
+    sim.unstable = None
     while sim.time < t_end:
-        sim.step()
+        try:
+            sim.step()
+        except UnstableSimulation as exc:  # the checks then see the record up to the last good state
+            sim.unstable = exc
+            break
         rec_t.append(sim.time)
         rec_p.append(np.asarray(sim.probe(sensors, "pressure"), dtype=np.float64) * scale)
         rec_h.append(np.asarray(sim.water_level(lines), dtype=np.float64) / H)
     T = np.array(rec_t) * math.sqrt(G / H)
-    return T, np.array(rec_p), np.array(rec_h), sim
+    return T, np.array(rec_p).reshape(-1, 4), np.array(rec_h).reshape(-1, 4), sim
 
 
 def case_lobovsky(solver="deltasph", out=Path("."), resolution=60, compare_dfsph=False, **kw) -> CaseResult:
@@ -130,6 +136,9 @@ def case_lobovsky(solver="deltasph", out=Path("."), resolution=60, compare_dfsph
     exp_h = read_reference("dam_break_lobovsky2014_H300_water_level.csv")
     pcols = ("p1_y3mm", "p2_y15mm", "p3_y30mm", "p4_y80mm")
     hcols = ("H1_x300mm", "H2_x865mm", "H3_x1114mm", "H4_x1362.5mm")
+    if sim.unstable is not None:
+        res.checks.append(Check(f"ran to T = {LEVEL_T_MAX + 0.1:g} (stopped at T = {T[-1] if T.size else 0.0:.3f}: "
+                                f"{sim.unstable})", 1.0, 0.0, "the case needs the whole run"))
     t_imp = first_rise(T, P[:, 0])
     res.checks.append(Check(f"impact at sensor 1: first p* > 0.1 at T = {t_imp:.3f} vs {IMPACT_T}",
                             abs(t_imp - IMPACT_T), 0.1,
@@ -151,11 +160,12 @@ def case_lobovsky(solver="deltasph", out=Path("."), resolution=60, compare_dfsph
     if valid.shape[0]:
         res.notes.append(f"sensor 1 reads the fluid from T = {T[valid[0]]:.3f} on (before: NaN, the probe's fluid "
                          f"fraction below its validity limit; the arriving film is a few particles thick)")
-    i_peak = int(np.nanargmax(P[:, 0]))
-    res.metrics["sensor1_peak"] = float(P[i_peak, 0])
-    res.metrics["sensor1_peak_T"] = float(T[i_peak])
-    res.notes.append(f"sensor-1 peak p* = {P[i_peak, 0]:.2f} at T = {T[i_peak]:.3f} (experiment, this realisation: "
-                     f"3.04 at T = 2.455; reported, not checked: peaks scatter between repeats)")
+    if valid.shape[0]:
+        i_peak = int(np.nanargmax(P[:, 0]))
+        res.metrics["sensor1_peak"] = float(P[i_peak, 0])
+        res.metrics["sensor1_peak_T"] = float(T[i_peak])
+        res.notes.append(f"sensor-1 peak p* = {P[i_peak, 0]:.2f} at T = {T[i_peak]:.3f} (experiment, this "
+                         f"realisation: 3.04 at T = 2.455; reported, not checked: peaks scatter between repeats)")
     for k in range(4):
         res.metrics[f"fluctuation_sensor{k + 1}"] = fluctuation(T, P[:, k])
     res.notes.append("fluctuation by sensor (1-4): " + ", ".join(

@@ -94,6 +94,14 @@ whose O(dt^2) error keeps the scheme second order [M05]. The half-step values ar
 from the state rather than stored, so a velocity or density set from outside (the viewer, a
 script) is the one the next step starts from. The first step has dt' = 0.
 
+Density floor: the evolved density is kept at or above rho0. With the pressure clamped at 0
+nothing resists a stretching splash, and its density fell without bound (to ~200 kg/m^3 in the
+library's dam break); such a particle's volume m / rho enters every neighbour's diffusion and
+viscosity sums several times over, and at H/dx = 120 the Lobovsky case blew up at T = 5.2 (924 m/s).
+Below rho0 the pressure is 0 either way, so the floor changes only the volumes: water that has
+been splashed is water at rest density when it lands (the same choice as the incompressible
+solvers, which correct compression only).
+
 Initial density: hydrostatic, p = rho0 |g| d with d the depth below the top of the fluid in
 the same lattice column along gravity (plus dx/2), rho from the equation of state: a column
 released from rest starts in equilibrium instead of ringing (as DualSPHysics initialises).
@@ -357,9 +365,10 @@ def _normals_range(x, mass, rho, nbr, nbr_count, period, h, kind, kw, out, dim_t
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
-def _kick_range(v, a_prev, rho, d_prev, a, drho, dt_prev, dt, v_new, rho_pred, start, stop):
+def _kick_range(v, a_prev, rho, d_prev, a, drho, dt_prev, dt, rho_floor, v_new, rho_pred, start, stop):
     """From the predictions v^n, rho^n: v^(n-1/2) = v^n - dt'/2 a^(n-1) (the same for rho), then
-    v_new = v^(n+1/2) = v^(n-1/2) + (dt' + dt)/2 a^n and rho_pred = rho^(n+1/2) + dt/2 D^n."""
+    v_new = v^(n+1/2) = v^(n-1/2) + (dt' + dt)/2 a^n and rho_pred = rho^(n+1/2) + dt/2 D^n, at least
+    rho_floor (module doc)."""
     dim = a.shape[1]
     hp = 0.5 * dt_prev
     kick = 0.5 * (dt_prev + dt)
@@ -367,8 +376,8 @@ def _kick_range(v, a_prev, rho, d_prev, a, drho, dt_prev, dt, v_new, rho_pred, s
     for i in range(start, stop):
         for d in range(dim):
             v_new[i, d] = (v[i, d] - hp * a_prev[i, d]) + kick * a[i, d]
-        rn = (rho[i] - hp * d_prev[i]) + kick * drho[i]
-        rho_pred[i] = rn + half * drho[i]
+        rn = (rho[i] - hp * d_prev[i]) + kick * drho[i] + half * drho[i]
+        rho_pred[i] = rn if rn > rho_floor else rho_floor
 
 
 def hydrostatic_density(x, dx, gravity, rest_density, B):
@@ -558,7 +567,7 @@ class DeltaSPH(ParticleSolver):
         v_new = self.scratch("v", state.v)
         rho_pred = self.scratch("rho", state.rho)
         parallel.run(_kick_range, n, state.v, state.a, state.rho, state.extra["drho"], a, drho, self._last_dt, dt,
-                     v_new, rho_pred)
+                     params.rest_density, v_new, rho_pred)
         stats = StepStats(dt=dt, max_speed=0.0, iterations=0)
         stats.extra["sound_speed"] = self.sound_speed(params)
         # x^(n+1) = x^n + dt v^(n+1/2) with the clamp and the guard; then the state's velocity becomes the
