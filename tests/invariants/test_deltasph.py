@@ -314,3 +314,17 @@ def test_fused_cohesion_matches_the_shared_pass():
     ref_coh = ref[0] - ref[1]
     assert np.abs(ref_coh).max() > 0.1  # the cohesion acts
     np.testing.assert_allclose(coh, ref_coh, atol=1e-9 * np.abs(a_st).max())
+
+
+def test_unstable_step_names_the_premise_and_keeps_the_state():
+    from sphfluid.guard import UnstableSimulation
+
+    sim = sphfluid.Simulation(scene(2, (0.4, 0.6), (0.0, 0.0), (0.4, 0.3), particle_spacing=0.02,
+                                    expected_max_speed=2.0))
+    sim.step()
+    sim.state.v[5, 0] = np.nan  # a non-finite velocity: the guard rejects the step
+    x0 = sim.state.x.copy()
+    with pytest.raises(UnstableSimulation) as info:
+        sim.step()
+    assert "expected_max_speed" in str(info.value) and "cfl_number" in str(info.value)
+    np.testing.assert_array_equal(sim.state.x, x0)  # the last good state is kept

@@ -124,7 +124,7 @@ from ..params import Param, declare
 from ..physics.csf import colour_gradient_pass, curvature_pass, force_pass
 from ..physics.kernels_cubic import TINY, cohesion_w, kernel_f_inv
 from ..physics.sph_passes import gather_neighbours, neighbour_scratch, nonpressure_pass, wrap
-from .base import StepStats, gravity3
+from .base import InstabilityDetected, StepStats, gravity3
 from .pressure_base import ParticleSolver
 
 TAIT_GAMMA = 7.0
@@ -380,6 +380,17 @@ def _kick_range(v, a_prev, rho, d_prev, a, drho, dt_prev, dt, rho_floor, v_new, 
         rho_pred[i] = rn if rn > rho_floor else rho_floor
 
 
+def _round_up(value: float) -> str:
+    """A round number at or just above value, for advice."""
+    if value <= 0 or not math.isfinite(value):
+        return f"{value:g}"
+    e = math.floor(math.log10(value))
+    for m in (1, 1.5, 2, 3, 5, 10):
+        if m * 10 ** e >= value:
+            return f"{m * 10 ** e:.3g}"
+    return f"{value:.3g}"
+
+
 def hydrostatic_density(x, dx, gravity, rest_density, B):
     """(rho, p) of fluid at rest: p = rho0 |g| (depth below the top of its run of particles in the same
     lattice column along gravity + dx/2), rho = rho0 (1 + p/B)^(1/7). A gap of more than 1.5 dx in a
@@ -572,7 +583,18 @@ class DeltaSPH(ParticleSolver):
         stats.extra["sound_speed"] = self.sound_speed(params)
         # x^(n+1) = x^n + dt v^(n+1/2) with the clamp and the guard; then the state's velocity becomes the
         # prediction v^(n+1/2) + dt/2 a^n (with the clamp's reflection)
-        self.finish(state, params, dt, rho_pred, v_new, stats, a=a, p=p, drho=drho)
+        try:
+            self.finish(state, params, dt, rho_pred, v_new, stats, a=a, p=p, drho=drho)
+        except InstabilityDetected as exc:
+            if exc.advice is None:
+                # the step already obeys the acoustic limit of c0: what breaks is the premise of c0
+                seen = max(float(np.sqrt(np.nanmax(np.sum(state.v * state.v, axis=1)))) if n else 0.0,
+                           self.premise_speed(params))
+                exc.advice = (f"the sound speed c0 = {self.sound_speed(params):.3g} m/s is chosen for flow speeds up "
+                              f"to expected_max_speed = {params.expected_max_speed:g} m/s (the last good state moved "
+                              f"at up to {seen:.3g} m/s); raise expected_max_speed (e.g. to {_round_up(1.5 * seen)}) "
+                              f"or lower cfl_number (now {params.cfl_number:g})")
+            raise
         state.v += (0.5 * dt) * state.a
         self._p_b = self.buf("p_b_out", self.boundary.n)
         np.copyto(self._p_b, self.buf("p_b", self.boundary.n))

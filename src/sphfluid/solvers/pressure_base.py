@@ -1,4 +1,4 @@
-"""What the boundary-particle solvers (wcsph, pcisph, dfsph) share: Akinci 2012 boundary
+"""What the boundary-particle solvers (wcsph, pcisph, dfsph, deltasph) share: Akinci 2012 boundary
 particles, the cubic spline / Wendland kernels, the non-pressure forces, the adaptive
 time step, periodic axes, and the advection with its last-resort clamp.
 
