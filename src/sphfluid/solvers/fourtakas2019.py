@@ -27,7 +27,7 @@ spline; W_ij = W(x_i - x_j), grad W_ij = f(r) x_ij with f = W'(r) / r; j runs ov
 neighbours, b over boundary particles (boundary/akinci2012.py) with volume V_b and mass
 psi_b = rho0 V_b.
 
-Equation of state (Tait, [M92] / [AC10] eq. (2) in the form of [F19]):
+Equation of state (Tait, [M92], [AC10] sect. 2, in the form of [F19]):
 
     p = B ((rho / rho0)^7 - 1),   B = rho0 c0^2 / 7,   c0 = sound_speed_ratio * expected_max_speed
 
@@ -36,7 +36,7 @@ Negative pressures are kept (delta-SPH does not clamp). c0 is chosen from the pr
 0.1 and the density varies by about Ma^2 = 1 % [M92]. DualSPHysics and TrixiParticles
 take c0 = 20 sqrt(g H) for a dam break of height H, i.e. ratio 10 with v_max = 2 sqrt(g H).
 
-Continuity with density diffusion ([MC09] eq. (5), [AC10] eq. (4); hydrostatic correction [F19]):
+Continuity with density diffusion (the delta-term of [MC09], as [AC10] write it; hydrostatic correction [F19] sect. 2):
 
     D rho_i / Dt = sum_j m_j v_ij . grad W_ij + sum_b psi_b v_i . grad W_ib
                    + 2 delta h_s c0 sum_j V_j (rho_ji - rho^H_ji) (x_ji . grad W_ij) / |x_ij|^2
@@ -55,8 +55,8 @@ plain term diffuses the hydrostatic density gradient itself, and a tank at rest 
 acts between fluid particles only (as in [F19]'s DBC and mDBC runs): the wall densities
 follow from the extrapolated pressure.
 
-Momentum (symmetric pressure force, [M92] eq. (3.3); Monaghan's viscosity [M92] eq. (4.1); the
-laminar viscosity of [MFZ97] eq. (8)):
+Momentum (the symmetric pressure force and Monaghan's artificial viscosity Pi_ij of [M92] sect. 3-4;
+the laminar viscosity of [MFZ97] eq. (8)):
 
     a_i = g - sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij) grad W_ij
             - sum_b psi_b (p_i/rho_i^2 + p_b/rho_b^2 + Pi_ib) grad W_ib
