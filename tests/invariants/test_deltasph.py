@@ -328,3 +328,40 @@ def test_unstable_step_names_the_premise_and_keeps_the_state():
         sim.step()
     assert "expected_max_speed" in str(info.value) and "cfl_number" in str(info.value)
     np.testing.assert_array_equal(sim.state.x, x0)  # the last good state is kept
+
+
+def test_leapfrog_is_second_order():
+    """The step's update (_kick_range, then x += dt v^(n+1/2), then the prediction) on a damped
+    oscillator a = -w^2 x - c v, whose damping reads the predicted velocity as the force pass does:
+    halving dt divides the error at t = 2 by 4 (second order; first order would give 2), also with
+    smoothly varying steps. Tolerance: the ratio within 3.6-4.4 (the next term of the error, O(dt^3))."""
+    from sphfluid.solvers.fourtakas2019 import _kick_range
+
+    w, c = 2.0 * math.pi, 0.5
+
+    def exact(t):
+        wd = math.sqrt(w * w - c * c / 4)
+        return math.exp(-c * t / 2) * (math.cos(wd * t) + c / (2 * wd) * math.sin(wd * t))
+
+    def run(dt0, vary):
+        x = np.array([[1.0]])
+        v = np.zeros((1, 1))
+        a_prev = np.zeros((1, 1))
+        rho = np.ones(1)
+        d_prev = np.zeros(1)
+        t, dt_prev = 0.0, 0.0
+        while t < 2.0 - 1e-12:
+            dt = dt0 * (1 + 0.3 * math.sin(t)) if vary else dt0
+            dt = min(dt, 2.0 - t)
+            a = -w * w * x - c * v  # at x^n with the predicted v^n
+            v_new = np.zeros_like(v)
+            rho_new = np.zeros(1)
+            _kick_range(v, a_prev, rho, d_prev, a, np.zeros(1), dt_prev, dt, -1.0, v_new, rho_new, 0, 1)
+            x = x + dt * v_new
+            v = v_new + 0.5 * dt * a
+            a_prev, dt_prev, t = a, dt, t + dt
+        return abs(x[0, 0] - exact(2.0))
+
+    for vary in (False, True):
+        e1, e2 = run(1e-3, vary), run(5e-4, vary)
+        assert 3.6 < e1 / e2 < 4.4, (vary, e1, e2)
