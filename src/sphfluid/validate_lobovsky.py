@@ -51,6 +51,12 @@ PLATEAU = (0.671, 0.662, 0.589, 0.520)
 PLATEAU_WINDOW = (3.5, 5.5)
 MOVING_WIDTH = 0.1  # in T
 LEVEL_T_MAX = 5.5
+#: m/s, the premise of the weakly compressible solvers' sound speed: the largest speed of the flow. The
+#: surge runs at about Ritter's 2 sqrt(g H) = 3.43 m/s (c0 = 20 sqrt(g H), as DualSPHysics and
+#: TrixiParticles take it, would follow), but its tip and the jet up the far wall reach 3.65 m/s
+#: (H/dx = 60), 3.82 m/s (120), and 4.09 m/s with c0 = 40 m/s, measured; the speed monitor asks for
+#: 1.5 times the largest speed, so 5.5 m/s, and deltasph's c0 = 55 m/s = 32 sqrt(g H)
+EXPECTED_MAX_SPEED = 5.5
 
 
 def moving_mean(T: np.ndarray, p: np.ndarray, width: float = MOVING_WIDTH) -> np.ndarray:
@@ -103,9 +109,7 @@ def run_lobovsky(solver: str, resolution: int, t_end_T: float = LEVEL_T_MAX + 0.
     dx = H / resolution
     params = {"particle_spacing": dx, "viscosity": 1e-3, "surface_tension": 0.0}
     if solver in ("deltasph", "wcsph"):
-        # the premise of the sound speed: the surge runs at about 2 sqrt(g H) (Ritter's front speed);
-        # deltasph's c0 = 10 times that = 20 sqrt(g H), as DualSPHysics and TrixiParticles take it
-        params["expected_max_speed"] = 2.0 * math.sqrt(G * H)
+        params["expected_max_speed"] = EXPECTED_MAX_SPEED
     params.update(kw)
     sim = make_simulation(make_scene(2, (0.0, 0.0), TANK, [{"shape": "box", "lower": [0.0, 0.0],
                                                           "upper": list(COLUMN)}], solver, **params))
