@@ -529,9 +529,10 @@ def cmd_validate(args) -> int:
         raise CliError("--solver", args.solver, f"unknown solver; choose one of {', '.join(_solvers.names())}")
     if args.resolution is not None and args.resolution < 4:
         raise CliError("--resolution", str(args.resolution), "needs at least 4 particles across")
-    argv = [*args.cases, "--out", args.out]
+    argv = [*args.cases]
     if args.solver is not None:
         argv += ["--solver", args.solver]
+    argv += ["--out", args.out]
     if args.resolution is not None:
         argv += ["--resolution", str(args.resolution)]
     if args.compare_dfsph:
