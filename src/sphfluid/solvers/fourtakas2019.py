@@ -11,14 +11,16 @@ References
         of SPH schemes with numerical diffusive terms. Comput. Phys. Commun. 181:532-549, 2010.
 [F19]   G. Fourtakas, J.M. Dominguez, R. Vacondio, B.D. Rogers. Local uniform stencil (LUST)
         boundary condition for arbitrary 3-D boundaries in parallel smoothed particle
-        hydrodynamics (SPH) models. Comput. Fluids 190:346-361, 2019 (sect. 2: the density
+        hydrodynamics (SPH) models. Comput. Fluids 190:346-361, 2019 (the density
         diffusion term with the hydrostatic correction, as DualSPHysics uses it).
 [AHA12] S. Adami, X.Y. Hu, N.A. Adams. A generalized wall boundary condition for smoothed
         particle hydrodynamics. J. Comput. Phys. 231:7057-7075, 2012.
 [M92]   J.J. Monaghan. Smoothed particle hydrodynamics. Annu. Rev. Astron. Astrophys.
         30:543-574, 1992.
 [M05]   J.J. Monaghan. Smoothed particle hydrodynamics. Rep. Prog. Phys. 68:1703-1759, 2005
-        (sect. 9, the leapfrog with velocity-dependent forces).
+        (its leapfrog with velocity-dependent forces).
+[AAT13] N. Akinci, G. Akinci, M. Teschner. Versatile surface tension and adhesion for SPH fluids.
+        ACM Trans. Graph. 32(6):182, 2013.
 [MFZ97] J.P. Morris, P.J. Fox, Y. Zhu. Modeling low Reynolds number incompressible flows
         using SPH. J. Comput. Phys. 136:214-226, 1997.
 
@@ -27,16 +29,18 @@ spline; W_ij = W(x_i - x_j), grad W_ij = f(r) x_ij with f = W'(r) / r; j runs ov
 neighbours, b over boundary particles (boundary/akinci2012.py) with volume V_b and mass
 psi_b = rho0 V_b.
 
-Equation of state (Tait, [M92], [AC10] sect. 2, in the form of [F19]):
+Equation of state (Tait, [M92], [AC10], in the form of [F19]):
 
     p = B ((rho / rho0)^7 - 1),   B = rho0 c0^2 / 7,   c0 = sound_speed_ratio * expected_max_speed
 
-Negative pressures are kept (delta-SPH does not clamp). c0 is chosen from the premise
+The pressure is clamped at 0: unclamped (delta-SPH's usual choice), a thin jet running up the
+downstream wall of the library's dam break went into tension down to -B, which pulled the spray
+together and blew the run up at t = 0.53 s (docs/solvers/deltasph.md). c0 is chosen from the premise
 ``expected_max_speed`` (premise_speed): with c0 >= 10 v_max the Mach number stays below
 0.1 and the density varies by about Ma^2 = 1 % [M92]. DualSPHysics and TrixiParticles
 take c0 = 20 sqrt(g H) for a dam break of height H, i.e. ratio 10 with v_max = 2 sqrt(g H).
 
-Continuity with density diffusion (the delta-term of [MC09], as [AC10] write it; hydrostatic correction [F19] sect. 2):
+Continuity with density diffusion (the delta-term of [MC09], as [AC10] write it; hydrostatic correction [F19]):
 
     D rho_i / Dt = sum_j m_j v_ij . grad W_ij + sum_b psi_b v_i . grad W_ib
                    + 2 delta h_s c0 sum_j V_j (rho_ji - rho^H_ji) (x_ji . grad W_ij) / |x_ij|^2
@@ -49,13 +53,12 @@ hydrostatic density difference of [F19]
 Here the first-order expansion is used (one product per pair instead of a power): the two
 differ by (6/49) eps^2 rho0 with eps = 7 g r / c0^2 <= 3e-4 for r <= h in the dam breaks
 (c0 = 20 sqrt(g H), h = H / 30), nine orders below rho0. The correction makes the term vanish
-where the density is the hydrostatic one (tests/test_deltasph.py): Molteni & Colagrossi's
+where the density is the hydrostatic one (tests/invariants/test_deltasph.py): Molteni & Colagrossi's
 plain term diffuses the hydrostatic density gradient itself, and a tank at rest drifts
-([F19] sect. 2, [AC10] sect. 3, which instead renormalise the gradient). The diffusion
-acts between fluid particles only (as in [F19]'s DBC and mDBC runs): the wall densities
-follow from the extrapolated pressure.
+([F19]; [AC10] instead renormalise the gradient). The diffusion acts between fluid
+particles only: the wall densities follow from the extrapolated pressure.
 
-Momentum (the symmetric pressure force and Monaghan's artificial viscosity Pi_ij of [M92] sect. 3-4;
+Momentum (the symmetric pressure force and Monaghan's artificial viscosity Pi_ij of [M92];
 the laminar viscosity of [MFZ97] eq. (8)):
 
     a_i = g - sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2 + Pi_ij) grad W_ij
@@ -63,10 +66,16 @@ the laminar viscosity of [MFZ97] eq. (8)):
             + sum_j m_j 2 mu / (rho_i rho_j) (x_ij . grad W_ij) / (r^2 + 0.01 h^2) v_ij + walls' mu term,
     Pi_ij = -alpha h_s c0 (v_ij . x_ij) / (rho_ij (r^2 + 0.01 h_s^2))  for v_ij . x_ij < 0, else 0,
 
-rho_ij = (rho_i + rho_j) / 2, alpha = artificial_viscosity (0.01 here; DualSPHysics' default,
-[F19] uses 0.01-0.02). Against the walls Pi_ib takes v_b = 0 and is scaled by
-boundary_viscosity. The physical viscosity, surface tension, adhesion and the push tool come
-from the shared passes (solvers/pressure_base.py).
+rho_ij = (rho_i + rho_j) / 2, alpha = artificial_viscosity (0.01 here, DualSPHysics' default). Against the walls Pi_ib takes v_b = 0 and is scaled by
+boundary_viscosity. The laminar viscosity and [AAT13]'s cohesion are summed in the same pair loop
+as the pressure (their formulas those of physics/sph_passes.py); the walls' viscosity, adhesion
+and the push tool come from the shared pass (solvers/pressure_base.py).
+
+Kernel: Wendland C2 on a support of 3 dx by default (``parameter_defaults``), as the engineering
+codes use (DualSPHysics: 2h = 3.4 dx). With the cubic spline on 2 dx the square lattice of the
+hydrostatic tank rearranged under pressure (largest speed 0.0087 sqrt(g H), bottom pressure
++2.0 % against the case's 0.01 and 2 %); with Wendland on 3 dx 0.0002 and +1.6 %; Wendland on
+2.5 dx and 2 dx is too inconsistent (bottom pressure +5 % and +11 %).
 
 Wall pressure ([AHA12] eq. (27) and (28)), on the Akinci boundary particles at rest (a_w = 0):
 
@@ -78,7 +87,7 @@ neighbourhood of splashing fluid extrapolates to a negative wall pressure that w
 the fluid onto the wall. The wall thus carries the fluid's pressure plus the hydrostatic
 rise across the gap, and the force on the fluid is smooth where the fluid lies on it.
 
-Time integration: leapfrog kick-drift-kick with one force evaluation per step ([M05] sect. 9;
+Time integration: leapfrog kick-drift-kick with one force evaluation per step ([M05];
 velocity Verlet for the positions). Between steps the state holds x^n and the predictions
 v^n = v^(n-1/2) + dt'/2 a^(n-1) (``state.v``) and rho^n (``state.rho``), with a^(n-1) (``state.a``),
 D^(n-1) (the state field ``drho``) and the last step dt'. A step evaluates a^n and D^n at x^n, v^n,
