@@ -109,7 +109,7 @@ def test_poiseuille_case_quick(tmp_path):
 def test_dam_break_case_quick(tmp_path):
     res = V.run_case("dam-break", "dfsph", tmp_path, resolution=20)
     front = res.checks[0]
-    assert front.error < 0.10, V.format_table([res])  # coarse; the full case compares at 5 %
+    assert front.error < V.FRONT_TOLERANCE, V.format_table([res])  # coarse, yet within the full case's 10 %
     assert res.checks[1].error <= 0.2
     assert (tmp_path / "validation-dam-break.png").exists()
 
@@ -118,3 +118,15 @@ def test_main_rejects_unknown_case(capsys):
     assert V.main(["no-such-case"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("sphfluid: error: ") and "unknown validation case" in err and "dam-break" in err
+
+
+def test_lobovsky_case_quick(tmp_path):
+    # H/dx = 20 (the full case: 60): every check is computed and the records are written; the draining
+    # column's level at H1 is within the case's own 0.03 already (measured 0.014)
+    res = V.run_case("lobovsky", None, tmp_path, resolution=20)
+    assert len(res.checks) == 11 and all(np.isfinite(c.error) for c in res.checks), V.format_table([res])
+    h1 = next(c for c in res.checks if c.quantity.startswith("water level H1"))
+    assert h1.passed, V.format_table([res])
+    rec = np.load(tmp_path / "validation-lobovsky.npz")
+    assert rec["pressure"].shape == (rec["T"].shape[0], 4) and rec["level"].shape == (rec["T"].shape[0], 4)
+    assert (tmp_path / "validation-lobovsky.png").stat().st_size > 1000
