@@ -62,9 +62,9 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from .kernels import KernelCoefficients
+from .kernels.mcg03 import KernelCoefficients
+from .kernels.spline import kernel_w
 from .neighbors import NeighborGrid
-from .physics.kernels_cubic import kernel_w
 
 #: quantity -> unit; "velocity" is a vector (dim components), the rest are scalars
 UNITS = {"pressure": "Pa", "velocity": "m/s", "speed": "m/s", "density": "kg/m^3"}

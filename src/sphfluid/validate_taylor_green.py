@@ -76,7 +76,7 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from .physics.kernels_cubic import kernel_w
+from .kernels.spline import kernel_w
 from .validate import CaseResult, Check, _plt, _save, _scene, _sim
 
 RE = 100.0

@@ -4,7 +4,7 @@ and mass conservation, the probe figures of the Lobovsky case against the experi
 
 The NumPy references write the Wendland C2 kernel out from its definition (Wendland 1995;
 2D normalisation 7 / (pi h^2), 3D 21 / (2 pi h^3) on the support radius h), independent of
-physics/kernels_cubic.py.
+kernels/spline.py.
 """
 
 from __future__ import annotations

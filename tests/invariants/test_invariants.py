@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import sphfluid
-from sphfluid.kernels import Kernels
+from sphfluid.kernels.mcg03 import Kernels
 from sphfluid.neighbors import NeighborGrid
 from sphfluid.physics.density import density_poly6_linear_eos
 from sphfluid.physics.forces import muller_accelerations
@@ -71,7 +71,7 @@ def evaluate(x, v, mass, h, k=1000.0, rho0=1000.0, mu=5.0, sigma=0.0, threshold=
 
 def reference(x, v, mass, h, k=1000.0, rho0=1000.0, mu=5.0, sigma=0.0, threshold=0.5, gravity=(0, 0, 0),
               push=(0, 0, 0, 0, 0)):
-    """[MCG03] transcribed with NumPy over all pairs, on the vectorised kernels of kernels.py."""
+    """[MCG03] transcribed with NumPy over all pairs, on the vectorised kernels of kernels/mcg03.py."""
     n, dim = x.shape
     kern = Kernels(dim, h)
     rij = x[:, None, :] - x[None, :, :]  # r_i - r_j

@@ -1,6 +1,6 @@
 """The boundary-particle solvers (wcsph, pcisph, dfsph) in 2D and 3D.
 
-Layers (STYLE.md 9): kernel properties of physics/kernels_cubic.py; the Akinci boundary
+Layers (STYLE.md 9): kernel properties of kernels/spline.py; the Akinci boundary
 (volumes that complete the lattice, samples inside every solid shape); invariants (no
 leaks with the clamp never needed, mass and particle count, no energy gain in a closed
 box); reference states (hydrostatic pressure, DFSPH's density error). Expected values
@@ -19,10 +19,11 @@ import sphfluid
 from sphfluid import parallel
 from sphfluid import params as P
 from sphfluid import solvers
-from sphfluid.boundary.akinci2012 import boundary_sums_range, make_boundary
 from sphfluid.boundary.geometry import Geometry
+from sphfluid.boundary.particles import make_boundary
+from sphfluid.boundary.search import boundary_sums_range
+from sphfluid.kernels.spline import CUBIC, WENDLAND, SplineKernel, cohesion_moment
 from sphfluid.neighbors import brute_force_neighbors
-from sphfluid.physics.kernels_cubic import CUBIC, WENDLAND, SplineKernel, cohesion_moment
 from sphfluid.physics.periodic_neighbors import PeriodicNeighborGrid
 from sphfluid.scenes import from_dict
 from sphfluid.solvers.base import Forcing, InstabilityDetected
@@ -79,7 +80,7 @@ def test_gradient_factor_from_a_given_reciprocal_radius_is_the_kernels(kind):
     across the cubic spline's seam at h/2, and stays finite at r = 0 with the loops' 1 / (r + TINY)."""
     import numba as nb
 
-    from sphfluid.physics.kernels_cubic import TINY, kernel_f, kernel_f_inv
+    from sphfluid.kernels.spline import TINY, kernel_f, kernel_f_inv
 
     @nb.njit
     def both(r, h, kind, k):
@@ -150,7 +151,7 @@ def test_boundary_samples_lie_inside_solids_and_cover_them(dim):
 def test_acute_polygon_corners_have_boundary_particles_in_their_tips():
     """Face layers sit (k + 1/2) dx under every face, which leaves the last 0.5 dx / sin(theta / 2) of an
     acute corner empty: fluid film crept into such tips and only the last-resort
-    clamp stopped it. The sampler puts particles on the bisector there (akinci2012._apex_points)."""
+    clamp stopped it. The sampler puts particles on the bisector there (sampling._apex_points)."""
     dx = 0.02
     g = Geometry(np.zeros(2), np.ones(2))
     tip = math.tan(math.radians(30.0)) * 0.4
@@ -168,15 +169,15 @@ def test_acute_polygon_corners_have_boundary_particles_in_their_tips():
 @pytest.mark.parametrize("lists", (True, False))
 @pytest.mark.parametrize("dim", (2, 3))
 def test_boundary_candidate_lists_hold_every_neighbour_of_any_position(dim, lists, monkeypatch):
-    """The static candidate lists of the h/2 cells (akinci2012.fine_candidates), and the coarse search
+    """The static candidate lists of the h/2 cells (search.fine_candidates), and the coarse search
     that replaces them in cells deep inside a solid: at random positions anywhere in the box, inside the
     obstacles and a little outside the walls included, the boundary pass finds exactly the boundary
     particles closer than h (brute force), in both kinds of cell; and everywhere with no lists at all
     (a grid above FINE_CELLS_MAX)."""
-    from sphfluid.boundary import akinci2012  # noqa: PLC0415
+    from sphfluid.boundary import search  # noqa: PLC0415
 
     if not lists:
-        monkeypatch.setattr(akinci2012, "FINE_CELLS_MAX", 0)
+        monkeypatch.setattr(search, "FINE_CELLS_MAX", 0)
     dx = 0.02
     h = 2 * dx
     g = Geometry(np.zeros(dim), np.ones(dim))
@@ -322,7 +323,7 @@ def test_density_pass_matches_a_numpy_evaluation(dim):
     kern = s.kernel(prm)
     rho0 = prm.rest_density
     b = s.boundary
-    eps2 = 0.01 * kern.h ** 2  # VISC_EPS h^2 (boundary/akinci2012.py)
+    eps2 = 0.01 * kern.h ** 2  # VISC_EPS h^2 (kernels/spline.py)
     den_min = 0.1 * s.lattice_gradient_sum(prm)
     x, m = st.x, st.mass
     for i in range(st.n):

@@ -17,7 +17,7 @@ import pytest
 
 from sphfluid.neighbors import BruteForceNeighbors
 from sphfluid.physics import csf
-from sphfluid.physics.kernels_cubic import CUBIC, WENDLAND, SplineKernel
+from sphfluid.kernels.spline import CUBIC, WENDLAND, SplineKernel
 from sphfluid.validate_droplet import case_droplet, outer_radius_spread
 
 RHO0 = 1000.0

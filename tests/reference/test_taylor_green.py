@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from sphfluid import validate as V
-from sphfluid.physics.kernels_cubic import CUBIC, SplineKernel
+from sphfluid.kernels.spline import CUBIC, SplineKernel
 from sphfluid.physics.periodic_neighbors import PeriodicNeighborGrid
 from sphfluid.physics.shifting import MAX_SHIFT, shift_particles, shift_pass
 from sphfluid.validate_taylor_green import (

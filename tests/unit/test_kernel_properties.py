@@ -1,7 +1,7 @@
 """Properties every smoothing kernel of both families must have, checked the same way for each.
 
-The families: kernels.py ([MCG03] poly6, spiky, viscosity; support radius h) and
-physics/kernels_cubic.py (cubic spline, Monaghan 1992; Wendland C2, Dehnen & Aly 2012; also
+The families: kernels/mcg03.py ([MCG03] poly6, spiky, viscosity; support radius h) and
+kernels/spline.py (cubic spline, Monaghan 1992; Wendland C2, Dehnen & Aly 2012; also
 on the support radius). For each kernel, dimension and h:
 
 * normalisation: int W dV = 1 in 2D and 3D, by adaptive quadrature (scipy.integrate.quad,
@@ -26,8 +26,8 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from sphfluid.kernels import Kernels
-from sphfluid.physics.kernels_cubic import CUBIC, WENDLAND, SplineKernel
+from sphfluid.kernels.mcg03 import Kernels
+from sphfluid.kernels.spline import CUBIC, WENDLAND, SplineKernel
 
 
 @dataclass
@@ -69,7 +69,7 @@ KERNELS = {
     "wendland-c2": _spline(WENDLAND),
 }
 #: kernels without a gradient function: the [MCG03] viscosity kernel's force uses only its
-#: Laplacian (eq. (14)), so kernels.py never evaluates grad W_visc
+#: Laplacian (eq. (14)), so kernels/mcg03.py never evaluates grad W_visc
 NO_GRADIENT = {"mcg03-viscosity"}
 DIMS = (2, 3)
 HS = (0.02, 0.7)

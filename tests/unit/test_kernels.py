@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from sphfluid import kernels as K
-from sphfluid.kernels import KernelCoefficients, Kernels
+from sphfluid.kernels import mcg03 as K
+from sphfluid.kernels.mcg03 import KernelCoefficients, Kernels
 
 DIMS = (2, 3)
 HS = (0.01, 0.0457, 1.0)  # 0.0457 m is the support radius MCG03 used

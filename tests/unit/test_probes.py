@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sphfluid import probes
-from sphfluid.physics.kernels_cubic import SplineKernel
+from sphfluid.kernels.spline import SplineKernel
 from sphfluid.scenes.scene import from_dict
 from sphfluid.simulation import Simulation
 
@@ -25,7 +25,7 @@ def _box_sim(dim=2, solver="dfsph", L=0.2, fill=None, dx=0.01, **params):
 
 
 def _brute_shepard(sim, points, values):
-    """NumPy all-pairs sum_j V_j A_j W / sum_j V_j W with kernels_cubic's tested SplineKernel: the
+    """NumPy all-pairs sum_j V_j A_j W / sum_j V_j W with kernels/spline.py's tested SplineKernel: the
     reference the grid search must reproduce (pressure solvers only)."""
     k = sim.solver.kernel(sim.params)
     kern = SplineKernel.make(k.kind, sim.dim, k.h)

@@ -15,7 +15,7 @@ SPlisHSPlasH and of this project's ``params.support_radius``; q = r / h.
       k = 21 / (2 pi h^3) (3D),  7 / (pi h^2) (2D)
 
 * The cohesion kernel C(r) and adhesion kernel A(r) of Akinci, Akinci & Teschner 2013
-  [AAT13] (used by physics/surface_tension.py). [AAT13] prints the 3D constants,
+  [AAT13] (the pressure solvers' surface tension, physics/sph_passes.py). [AAT13] prints the 3D constants,
   32 / (pi h^9) and 0.007 / h^3.25; the 2D ones are chosen so that the 2D kernels have
   the same integral over their support as the 3D ones (computed once at import).
 
@@ -122,6 +122,10 @@ def kernel_f(r, h, kind, k):
 # density pass: docs/developer/performance.md; in other loops it did not always pay, e.g. WCSPH's
 # force pass).
 TINY = 1e-300  # added to a divisor that is 0 at r = 0 (coincident particles): 1 / TINY is finite
+# Morris, Fox & Zhu 1997's regulariser of 1 / r^2 in the viscous term built on these gradients,
+# (x_ij . grad W_ij) / (r^2 + eta^2) with eta^2 = VISC_EPS h^2: one value for the fluid pairs
+# (physics/sph_passes.py), the wall pairs (boundary/search.py) and deltasph
+VISC_EPS = 0.01
 
 
 @nb.njit(inline="always", fastmath=True, cache=True)

@@ -67,7 +67,7 @@ case's viscous limit (mu = 10 Pa s) keeps it below.
 
 References: [BKZ92] J. U. Brackbill, D. B. Kothe, C. Zemach, A continuum method for
 modeling surface tension, J. Comput. Phys. 100 (1992) 335-354; [Mor00] above; [AIA12]
-boundary/akinci2012.py; J. Bonet, T.-S. L. Lok, Variational and momentum preservation
+boundary/particles.py; J. Bonet, T.-S. L. Lok, Variational and momentum preservation
 aspects of SPH formulations, Comput. Methods Appl. Mech. Engrg. 180 (1999) 97-115.
 """
 
@@ -78,7 +78,7 @@ import math
 import numba as nb
 
 from .. import parallel
-from .kernels_cubic import kernel_f
+from ..kernels.spline import kernel_f
 
 #: [Mor00]'s filter: a particle carries a normal where h |grad c| exceeds this (on a lattice
 #: or rings h |grad c| ~ 1 on the outer layer and < 0.02 below it; particle disorder inside a
@@ -135,7 +135,7 @@ def _colour_range(x, mass, inv_rho0, nbr, nbr_count, period, h, kind, kw, gb, ou
 
 @nb.njit(inline="always", fastmath=True, cache=True)
 def surface_w(r, h, k):
-    """The cubic spline of physics/kernels_cubic.py in one dimension fewer (the surface's),
+    """The cubic spline of kernels/spline.py in one dimension fewer (the surface's),
     whatever the solver's kernel: k = 4 / (3 h) for a 2D fluid's curves, 40 / (7 pi h^2) for
     a 3D fluid's surfaces."""
     q = r / h

@@ -55,7 +55,7 @@ import numba as nb
 import numpy as np
 
 from .. import parallel
-from .kernels_cubic import kernel_f, kernel_w
+from ..kernels.spline import kernel_f, kernel_w
 from .sph_passes import wrap
 
 SHIFT_COEFFICIENT = 2.0  # A of [SLSR13], the value commonly used with their coefficient

@@ -1,10 +1,12 @@
 """Numba passes shared by the pressure solvers (wcsph, pcisph, dfsph): one loop over the
 neighbours each, over plain arrays, run on all cores by ``parallel.run``.
 
-* :func:`density_pass`: rho_i = sum_j m_j W_ij + rho0 sum_b V_b W_ib ([AIA12]),
-  the per-particle boundary sums every later pass reuses (the boundary is static, so
-  sum_b V_b grad W_ib and the viscous wall sum are per-particle constants of the step),
-  and optionally DFSPH's factor alpha_i and a cache of V_j grad W_ij per neighbour pair;
+* :func:`density_pass`: rho_i = sum_j m_j W_ij + rho0 sum_b V_b W_ib ([AIA12]), from
+  the per-particle boundary sums that the solver's boundary pass (boundary/search.py) made
+  just before and every later pass reuses (the boundary is static, so sum_b V_b grad W_ib
+  and the viscous wall sum are per-particle constants of the step), and optionally DFSPH's
+  factor alpha_i and a cache of V_j grad W_ij per neighbour pair; this module takes the
+  boundary's arrays as arguments and imports nothing from boundary/ (layers import downwards);
 * :func:`normals_pass`: the surface normals of [AAT13];
 * :func:`nonpressure_pass`: gravity, viscosity (Morris, Fox & Zhu 1997 eq. (8), fluid
   and walls), surface tension and adhesion ([AAT13]), the push/pull tool;
@@ -12,9 +14,9 @@ neighbours each, over plain arrays, run on all cores by ``parallel.run``.
   walls and obstacles (physics/collide.py), counting how often the clamp had to act.
 
 Displacements use the minimum image on periodic axes (``period[d] > 0``; 0: none).
-Kernels are those of physics/kernels_cubic.py (``kind``, normalisation ``kw``).
+Kernels are those of kernels/spline.py (``kind``, normalisation ``kw``).
 
-References: [AIA12] Akinci et al. 2012 (boundary/akinci2012.py); [AAT13] Akinci,
+References: [AIA12] Akinci et al. 2012 (boundary/particles.py); [AAT13] Akinci,
 Akinci & Teschner 2013, Versatile surface tension and adhesion for SPH fluids, ACM TOG
 32(6) 182; [MFZ97] Morris, Fox & Zhu 1997, Modeling low Reynolds number incompressible
 flows using SPH, J. Comput. Phys. 136, 214-226.
@@ -28,10 +30,9 @@ import numba as nb
 import numpy as np
 
 from .. import parallel
-from ..boundary.akinci2012 import VISC_EPS, boundary_sums_range
 from ..indexing import DIM_TAGS, U
+from ..kernels.spline import TINY, VISC_EPS, cohesion_w, kernel_f_inv, kernel_w
 from .collide import SAFE_FASTMATH, collide_one, count_non_finite
-from .kernels_cubic import TINY, cohesion_w, kernel_f_inv, kernel_w
 
 
 @nb.njit(inline="always", fastmath=True, cache=True)
@@ -74,10 +75,9 @@ def gather_neighbours(nc, row, nbrf, xf, vf, mass, rho, dim, xi0, xi1, xi2, vi0,
 
 # --- density, boundary sums, DFSPH factor ---------------------------------------------------
 
-def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, pairs, c_adh, rho, gb, bvisc, badh,
-                 bcount, ncount, bsw, alpha=None, pair_start=None, pidx=None, pf=None, den_min=0.0, pv=None):
-    """Fill rho, gb, bvisc, badh, bcount (boundary neighbours), ncount (all neighbours), and
-    with ``alpha`` the DFSPH factor and the pair cache: pair p = pair_start[i] + t of particle
+def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, rho, gb, bcount, ncount, bsw, alpha=None,
+                 pair_start=None, pidx=None, pf=None, den_min=0.0, pv=None):
+    """Fill rho, ncount (all neighbours), and with ``alpha`` the DFSPH factor and the pair cache: pair p = pair_start[i] + t of particle
     i has neighbour pidx[p] and pf[p] = V_j grad W_ij (float32, (P, dim)). Streaming 12 bytes
     per pair makes a sweep less than half as long as gathering the neighbour's position
     (docs/developer/performance.md), and the minimum image of periodic axes is then applied
@@ -87,10 +87,10 @@ def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, 
     viscous weight of the pair in [MFZ97] eq. (8), which :func:`nonpressure_pass` can read
     instead of the positions while they are unchanged.
 
-    The boundary sums come first, from their own pass (boundary/akinci2012.py
-    ``boundary_sums_range``, which says why it is not inlined here; ``bsw``: scratch for
-    sum_b V_b W_ib), which also records the step's fluid-boundary pairs into ``pairs``
-    (BoundaryPairs.take): each thread's range into a region of its own, concatenated after."""
+    The boundary sums come first, from their own pass, which the solver runs before this one
+    (boundary/search.py ``boundary_sums``, whose kernel says why it is not inlined here): it
+    fills ``bsw`` (sum_b V_b W_ib), ``gb`` (sum_b V_b grad W_ib) and ``bcount`` (boundary
+    neighbours), which this pass adds to the fluid's sums."""
     want = alpha is not None
     if not want:
         alpha = np.zeros(1)
@@ -99,18 +99,9 @@ def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, boundary, 
         pf = np.zeros((1, x.shape[1]), dtype=np.float32)
     if pv is None:
         pv = np.zeros(1, dtype=np.float32)
-    while True:
-        rec_idx, rec_w, rec_g, cap = pairs.records(parallel.threads(), x.shape[1])
-        written = parallel.run_indexed(boundary_sums_range, x.shape[0], x, *boundary.args(), kern.h, kern.kind,
-                                       kern.w_norm, c_adh, boundary.max_candidates, rec_idx, rec_w, rec_g, cap, bsw,
-                                       gb, bvisc, badh, bcount)
-        if max(written) <= cap:
-            break
-        pairs.grow(written)  # more boundary pairs than the regions hold: once, then they fit
     parallel.run(_density_range, x.shape[0], x, mass, nbr, nbr_count, period, kern.h, kern.kind, kern.w_norm,
                  rest_density, want, den_min, pair_start, pidx, pf, pv, rho, bsw, gb, bcount, ncount, alpha,
                  DIM_TAGS[x.shape[1]])
-    pairs.take(bcount, written, boundary)
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True, error_model="numpy")
@@ -171,7 +162,7 @@ def _density_range(x, mass, nbr, nbr_count, period, h, kind, kw, rho0, want, den
                 r = math.sqrt(r2)
                 s += bm[t] * kernel_w(r, h, kind, kw)
                 # one division for both 1 / r (the gradient) and 1 / (r^2 + eta^2) (the viscous weight):
-                # dd = 1 / (r (r^2 + eta^2)) (kernels_cubic.py)
+                # dd = 1 / (r (r^2 + eta^2)) (kernels/spline.py)
                 r2e = r2 + eps2
                 dd = 1.0 / (r * r2e + TINY)
                 fk = kernel_f_inv(r, dd * r2e, h, kind, kw)
@@ -240,7 +231,7 @@ def pressure_velocity_range(v, k, kappa, kb, pair_start, pidx, pf, gb, fb_start,
     The symmetric pressure acceleration of the implicit solvers in units of k = p / rho0
     (m^2/s^2), with rest volumes V = m / rho0 [BK17 eq. (8) and the one before]: it is the
     gradient of the density constraints of the fluid and of the boundary particles, so a
-    projection with it never adds kinetic energy (boundary/akinci2012.py). Reads the pair
+    projection with it never adds kinetic energy (boundary/particles.py). Reads the pair
     cache of :func:`density_pass` and the boundary pairs of ``BoundaryPairs``; ``fb_g`` is the
     gradient the boundary constraints were measured with (DFSPH's divergence solve:
     ``BoundaryPairs.fb_gn``, along the wall normal; otherwise ``fb_g``), while the fluid
@@ -282,7 +273,7 @@ def pressure_velocity_range(v, k, kappa, kb, pair_start, pidx, pf, gb, fb_start,
             kappa[i] += ki
 
 
-# --- density of the boundary particles next to the fluid (boundary/akinci2012.py) ---------------
+# --- density of the boundary particles next to the fluid (boundary/particles.py) ----------------
 
 def boundary_density_pass(pairs, boundary, mass, rest_density, out):
     """out_b = rho_b / rho0 = self_density_b + sum_f V_f W_bf (V_f = m_f / rho0), for every b."""
@@ -363,7 +354,7 @@ def _normals_range(x, mass, rho, nbr, nbr_count, period, h, kind, kw, out, start
                 r2 += d2 * d2
             r = math.sqrt(r2)
             rhoj = rho[j]
-            dd = 1.0 / (r * rhoj + TINY)  # 1 / r and 1 / rho_j from one division (kernels_cubic.py)
+            dd = 1.0 / (r * rhoj + TINY)  # 1 / r and 1 / rho_j from one division (kernels/spline.py)
             f = mass[j] * (dd * r) * kernel_f_inv(r, dd * rhoj, h, kind, kw)
             n0 += f * d0
             n1 += f * d1
@@ -470,7 +461,7 @@ def _nonpressure_range(x, v, mass, rho, nbr, nbr_count, period, h, kind, kw, rho
             r2 = d0 * d0 + d1 * d1 + d2 * d2
             r = math.sqrt(r2)
             # the pair's four reciprocals, 1 / r, 1 / (r^2 + eta^2), 1 / rho_j and 1 / (rho_i + rho_j),
-            # from one division instead of five (kernels_cubic.py)
+            # from one division instead of five (kernels/spline.py)
             rhoj = brho[t]
             r2e = r2 + eps2
             sr = rhoi + rhoj

@@ -19,7 +19,7 @@ acceleration [BK17 eq. (8) and the one before it]
 with rest volumes V_j = m_j / rho0 and the boundary volumes V_b of Akinci et al. 2012. Each
 boundary particle b next to the fluid has its own density rho_b and a push-only density
 constraint (kappa_b >= 0), solved together with the fluid's in both solves
-(boundary/akinci2012.py explains why); G_ib is its gradient, the same in its measurement,
+(boundary/particles.py explains why); G_ib is its gradient, the same in its measurement,
 in alpha_b and in its push, so each solve is a symmetric projection that never adds kinetic
 energy (the force is -kappa times the constraints' velocity gradient). There are no explicit
 boundary-pressure forces.
@@ -162,7 +162,7 @@ def _bnd_setup_range(active, bf_start, bf_pair, bf_fluid, fb_g, fb_w, push_norma
     * bg, bgn: the constraints' gradients in boundary-major order as the boundary residuals read
       them, V_f grad W_bf (V_f = m_f / rho0), radial and projected onto b's push normal,
       V_f n_b (n_b . grad W_bf) (unchanged where n_b = 0: the box's edges and corners, obstacles;
-      boundary/akinci2012.py says why the divergence solve pushes along the normal); fb_gn: the
+      boundary/particles.py says why the divergence solve pushes along the normal); fb_gn: the
       projected V_b grad W_ib in fluid-major order (pair p = bf_pair[q], once each, so the ranges'
       writes never meet), for the divergence solve's pressure apply;
     * rho_b / rho0 = self_density_b + sum_f V_f W_bf (physics/sph_passes.py boundary_density_pass);

@@ -127,11 +127,11 @@ import numba as nb
 import numpy as np
 
 from .. import parallel
-from ..boundary.akinci2012 import VISC_EPS, boundary_sums_range
+from ..boundary.search import boundary_sums_range
 from ..indexing import DIM_TAGS, U
+from ..kernels.spline import TINY, VISC_EPS, cohesion_w, kernel_f_inv
 from ..params import Param, declare
 from ..physics.csf import colour_gradient_pass, curvature_pass, force_pass
-from ..physics.kernels_cubic import TINY, cohesion_w, kernel_f_inv
 from ..physics.sph_passes import gather_neighbours, neighbour_scratch, nonpressure_pass, wrap
 from .base import InstabilityDetected, StepStats, gravity3
 from .pressure_base import ParticleSolver

@@ -25,7 +25,7 @@ import math
 
 import numpy as np
 
-from ..kernels import KernelCoefficients
+from ..kernels.mcg03 import KernelCoefficients
 from ..physics.density import density_poly6_linear_eos, lists_and_density_poly6
 from ..physics.forces import muller_step
 from .base import Solver, StepStats, gravity3, guard_check

@@ -35,7 +35,7 @@ sweeps stream the pair cache instead of re-evaluating kernels.
 
 The pressure acceleration is the symmetric one in k units shared with dfsph
 (physics/sph_passes.py ``pressure_velocity_range``: the variational form, with the
-boundary particles' own pressures of boundary/akinci2012.py, which are predicted and
+boundary particles' own pressures of boundary/particles.py, which are predicted and
 corrected the same way), evaluated at the positions of the start of the step as in
 SPlisHSPlasH, with the step's neighbour lists [SP09 sec. 3].
 """

@@ -37,11 +37,13 @@ import math
 
 import numpy as np
 
-from ..boundary.akinci2012 import BoundaryPairs, BoundaryParticles, make_boundary
+from ..boundary.pairs import BoundaryPairs
+from ..boundary.particles import BoundaryParticles, make_boundary
+from ..boundary.search import boundary_sums
 from ..indexing import DIM_TAGS
+from ..kernels.spline import CUBIC, WENDLAND, SplineKernel, adhesion_norm, cohesion_moment, cohesion_norm
 from ..params import Param, declare
 from ..physics.csf import colour_gradient_pass, curvature_pass, force_pass
-from ..physics.kernels_cubic import CUBIC, WENDLAND, SplineKernel, adhesion_norm, cohesion_moment, cohesion_norm
 from ..physics.sph_passes import (advect_pass, boundary_density_pass, density_pass, max_speed, nonpressure_pass,
                                   normals_pass)
 from .base import InstabilityDetected, Solver, StepStats, density_errors, gravity3, guard_check
@@ -252,6 +254,11 @@ class ParticleSolver(Solver):
         self.badh = self.buf("badh", n, 3)
         self.bcount = self.buf("bcount", n, 1, np.int32)
         self.ncount = self.buf("ncount", n, 1, np.int32)
+        bsw = self.buf("bsw", n)
+        # the boundary's sums and this step's fluid-boundary pairs first (boundary/search.py): the
+        # density pass adds them
+        boundary_sums(state.x, b, self.pairs, kern, c_adh if beta > 0 else 0.0, bsw, self.gb, self.bvisc, self.badh,
+                      self.bcount)
         if factor:
             self.alpha = self.buf("alpha", n) if alpha is None else alpha
             self.pair_start = self.buf("pair_start", n + 1, 1, np.int64)
@@ -265,18 +272,16 @@ class ParticleSolver(Solver):
                 self._work["pv"] = np.zeros(cap, dtype=np.float32)
             self.pidx, self.pf, self.pv = self._work["pidx"], self._work["pf"], self._work["pv"]
             density_pass(state.x, state.mass, neighbors.nbr, neighbors.nbr_count, self.period, kern,
-                         params.rest_density, b, self.pairs, c_adh if beta > 0 else 0.0, rho, self.gb, self.bvisc,
-                         self.badh, self.bcount, self.ncount, self.buf("bsw", n), self.alpha, self.pair_start,
-                         self.pidx, self.pf, 0.1 * self.lattice_gradient_sum(params), self.pv)
+                         params.rest_density, rho, self.gb, self.bcount, self.ncount, bsw, self.alpha,
+                         self.pair_start, self.pidx, self.pf, 0.1 * self.lattice_gradient_sum(params), self.pv)
             # the viscous pair weights hold for these positions (until the state's step changes)
             self._pv_for = (state.x, state.step)
         else:
             self._pv_for = None
             density_pass(state.x, state.mass, neighbors.nbr, neighbors.nbr_count, self.period, kern,
-                         params.rest_density, b, self.pairs, c_adh if beta > 0 else 0.0, rho, self.gb, self.bvisc,
-                         self.badh, self.bcount, self.ncount, self.buf("bsw", n))
-        # the boundary particles' own densities (their pressure, boundary/akinci2012.py); the pairs
-        # were recorded by the density pass
+                         params.rest_density, rho, self.gb, self.bcount, self.ncount, bsw)
+        # the boundary particles' own densities (their pressure, boundary/particles.py); the pairs
+        # were recorded by the boundary pass
         self.rho_b = self.buf("rho_b", b.n)
         self.boundary_setup(state, params)
 

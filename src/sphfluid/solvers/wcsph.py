@@ -14,7 +14,7 @@ Negative pressures are clamped to zero (a free-surface fluid does not pull), as 
 common with the Tait equation.
 
 Pressure acceleration, symmetric [BT07]:  a_i = -sum_j m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W_ij,
-and against the boundary particles (Akinci et al. 2012, boundary/akinci2012.py), whose
+and against the boundary particles (Akinci et al. 2012, boundary/particles.py), whose
 pressure p_b comes from the same equation of state applied to their own density, but is
 never below the particle's own (the mirror p_b = p_i of [AIA12]; thin solids have too
 little density of their own to push back in time):
@@ -44,8 +44,8 @@ import numpy as np
 
 from .. import parallel
 from ..indexing import U
+from ..kernels.spline import kernel_f, kernel_w
 from ..params import Param, declare
-from ..physics.kernels_cubic import kernel_f, kernel_w
 from ..physics.sph_passes import boundary_density_pass, gather_neighbours, neighbour_scratch
 from .base import StepStats
 from .pressure_base import ParticleSolver
