@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sphfluid.viewer import colormap
+from sphfluid import colormaps
 from sphfluid.viewer.camera import Camera2D, Camera3D
 
 
@@ -46,17 +46,17 @@ def test_camera3d_projects_and_picks_on_the_plane_facing_the_camera():
     np.testing.assert_allclose(cam.world_to_screen(cam.target), [400, 300], atol=1e-9)
 
 
-@pytest.mark.parametrize("name", colormap.names())
+@pytest.mark.parametrize("name", colormaps.names())
 def test_colormaps_are_tables_in_unit_range(name):
-    lut = colormap.lut(name)
-    assert lut.shape == (colormap.LUT_SIZE, 3) and lut.dtype == np.float32
+    lut = colormaps.lut(name)
+    assert lut.shape == (colormaps.LUT_SIZE, 3) and lut.dtype == np.float32
     assert lut.min() >= 0 and lut.max() <= 1
     assert np.abs(np.diff(lut, axis=0)).max() < 0.1  # smooth
-    np.testing.assert_allclose(colormap.sample(name, [0.0, 1.0]), lut[[0, -1]])
+    np.testing.assert_allclose(colormaps.sample(name, [0.0, 1.0]), lut[[0, -1]])
 
 
 def test_auto_range_widens_at_once_and_narrows_slowly():
-    r = colormap.AutoRange(relax=0.1)
+    r = colormaps.AutoRange(relax=0.1)
     assert r.update(np.array([0.0, 2.0], np.float32), "density") == (0.0, 2.0)
     assert r.update(np.array([-1.0, 1.0], np.float32), "density")[0] == -1.0
     lo, hi = r.update(np.array([0.0, 1.0], np.float32), "density")

@@ -34,7 +34,7 @@ print('ok')
 def test_viewer_package_imports_and_says_what_is_missing():
     proc = _run("""
 import sphfluid.viewer as v
-from sphfluid.viewer import controller, camera, colormap   # the headless parts work
+from sphfluid.viewer import controller, camera   # the headless parts work
 assert not v.available()
 try:
     v.run_viewer('dam-break')

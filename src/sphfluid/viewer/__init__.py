@@ -11,7 +11,8 @@ window libraries (imgui-bundle, moderngl, imageio-ffmpeg, Pillow): they are load
 
 Modules: controller.py (the state and actions, headless), panel.py (ImGui widgets,
 generated from the parameter declarations), renderer.py (moderngl point sprites),
-camera.py, colormap.py, capture.py (PNG, MP4), app.py (hello_imgui window).
+camera.py, capture.py (PNG, MP4), app.py (hello_imgui window); the colour maps and the
+scalars they colour are sphfluid/colormaps.py (pure NumPy, shared with the headless videos).
 """
 
 from __future__ import annotations

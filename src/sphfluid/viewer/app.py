@@ -40,10 +40,11 @@ from typing import Callable
 import numpy as np
 from imgui_bundle import hello_imgui, imgui, immapp
 
+from .. import colormaps
 from .. import scenes as _scenes
 from ..params import Params
 from ..simulation import Simulation
-from . import capture, colormap, panel
+from . import capture, panel
 from .camera import Camera2D, Camera3D
 from .compositor import Compositor, imgui_frame, mark_tiles
 from .controller import CpuMeter, ViewerController
@@ -501,7 +502,7 @@ class ViewerApp:
         ox, oy = float(origin[0]), float(origin[1])
         c = self.controller
         d = c.display
-        q = colormap.QUANTITIES[d.quantity]
+        q = colormaps.QUANTITIES[d.quantity]
         items: dict[str, OverlayItem] = {}
         bar_w = min(260.0, 0.4 * w)
         items["colour bar"] = panel.colorbar_item((ox + 16, oy + h - 40), (bar_w, 12.0), d.colormap,

@@ -28,13 +28,13 @@ from typing import Any
 
 import numpy as np
 
+from .. import colormaps
 from .. import params as _params
 from .. import probes as _probes
 from .. import scenes as _scenes
 from .. import solvers as _solvers
 from ..guard import UnstableSimulation
 from ..params import Param, ParameterError
-from . import colormap
 
 #: Steps a changed parameter set must survive before Reset stops putting it back.
 STABLE_AFTER_STEPS = 200
@@ -54,7 +54,7 @@ class DisplaySettings:
 
     quantity: str = "speed"            # colour by: speed, density or pressure
     colormap: str = "water"
-    auto_range: bool = True            # follow the data (colormap.AutoRange) or use value_range
+    auto_range: bool = True            # follow the data (colormaps.AutoRange) or use value_range
     value_range: tuple[float, float] = (0.0, 2.0)
     particle_scale: float = 1.3        # sprite diameter in particle spacings (see DEFAULT_PARTICLE_SCALE)
     show_obstacles: bool = True
@@ -360,7 +360,7 @@ class ViewerController:
         self.sensor_history = SensorHistory(_probes.SensorSet.from_scene(sim.scene))
         self.clock = FrameClock()
         self.figures = PanelFigures()
-        self.auto_range = colormap.AutoRange()
+        self.auto_range = colormaps.AutoRange()
         self.interaction_sign = 0
         self.interaction_center: np.ndarray | None = None
         self.scene_generation = 0  # bumps when the scene or dimension changes (the camera refits)
@@ -604,12 +604,12 @@ class ViewerController:
     def set_quantity(self, quantity: str) -> None:
         if quantity != self.display.quantity:
             self.display.quantity = quantity
-            self.display.colormap = colormap.QUANTITIES[quantity].colormap
+            self.display.colormap = colormaps.QUANTITIES[quantity].colormap
             self.auto_range.reset()
 
     def color_values(self, out: np.ndarray | None = None) -> tuple[np.ndarray, tuple[float, float]]:
         """The per-particle values to colour by, and the range the colour bar spans."""
-        values = colormap.scalar(self.sim.state, self.display.quantity, out)
+        values = colormaps.scalar(self.sim.state, self.display.quantity, out)
         if self.display.auto_range:
             rng = self.auto_range.update(values, self.display.quantity)
             self.display.value_range = rng

@@ -16,10 +16,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 from imgui_bundle import imgui, implot
 
+from .. import colormaps
 from .. import scenes as _scenes
 from .. import solvers as _solvers
 from ..params import Param
-from . import colormap
 from .overlay import OverlayItem
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -198,10 +198,10 @@ def draw_controls(app: "ViewerApp") -> None:
     # --- display ------------------------------------------------------------------------
     if imgui.collapsing_header("Display", imgui.TreeNodeFlags_.default_open):
         d = c.display
-        picked = _combo("colour by", d.quantity, list(colormap.QUANTITIES))
+        picked = _combo("colour by", d.quantity, list(colormaps.QUANTITIES))
         if picked is not None:
             c.set_quantity(picked)
-        picked = _combo("colour map", d.colormap, colormap.names())
+        picked = _combo("colour map", d.colormap, colormaps.names())
         if picked is not None:
             d.colormap = picked
         _, d.auto_range = imgui.checkbox("auto range", d.auto_range)
@@ -341,13 +341,13 @@ def colorbar_item(origin, size, name: str, value_range, label: str) -> OverlayIt
              (x0 + w - tw, y0 + h + 3, x0 + w, y0 + h + 3 + line))
 
     def draw(draw_list) -> None:
-        table = colormap.lut(name)
+        table = colormaps.lut(name)
         segments = 24
         draw_list.add_rect_filled(imgui.ImVec2(x0 - 6, y0 - 20), imgui.ImVec2(x0 + w + 6, y0 + h + 22),
                                   imgui.get_color_u32(imgui.ImVec4(0.0, 0.0, 0.0, 0.55)), 4.0)
         for i in range(segments):
-            a = table[int(i / segments * (colormap.LUT_SIZE - 1))]
-            b = table[int((i + 1) / segments * (colormap.LUT_SIZE - 1))]
+            a = table[int(i / segments * (colormaps.LUT_SIZE - 1))]
+            b = table[int((i + 1) / segments * (colormaps.LUT_SIZE - 1))]
             ca = imgui.get_color_u32(imgui.ImVec4(float(a[0]), float(a[1]), float(a[2]), 1.0))
             cb = imgui.get_color_u32(imgui.ImVec4(float(b[0]), float(b[1]), float(b[2]), 1.0))
             p0 = imgui.ImVec2(x0 + w * i / segments, y0)

@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import moderngl
 import numpy as np
 
-from . import colormap
+from .. import colormaps
 from .splat import DiscSplatter, SphereSplatter, tile_grid
 
 BACKGROUND = (0.075, 0.085, 0.105, 1.0)
@@ -271,7 +271,7 @@ class Renderer:
         self._host = np.zeros((0, 4), dtype="f4")
         self._values = np.zeros(0, dtype="f4")
         self._lut_name = None
-        self._lut = self.ctx.texture((colormap.LUT_SIZE, 1), 3, dtype="f1")
+        self._lut = self.ctx.texture((colormaps.LUT_SIZE, 1), 3, dtype="f1")
         self._lut.filter = (moderngl.LINEAR, moderngl.LINEAR)
         self._lut.repeat_x = self._lut.repeat_y = False
         self.pixel_scale = 1.0  # framebuffer pixels per ImGui pixel (HiDPI)
@@ -342,7 +342,7 @@ class Renderer:
             host[:, 3] = values
             self._vbo.write(host)
         if self._lut_name != disp.colormap:
-            self._lut_u8 = np.ascontiguousarray(colormap.lut(disp.colormap) * 255).astype("u1")
+            self._lut_u8 = np.ascontiguousarray(colormaps.lut(disp.colormap) * 255).astype("u1")
             self._lut.write(self._lut_u8.tobytes())
             self._lut_float = self._lut_u8.astype(np.float32) / 255.0  # what the shader's texture holds
             self._lut_name = disp.colormap
@@ -502,7 +502,7 @@ class Renderer:
             x = np.array(sim.state.x, copy=True)
             diameter = float(disp.particle_scale * sim.params.particle_spacing)
             lut = self._lut_float if self._lut_name == disp.colormap else (
-                np.ascontiguousarray(colormap.lut(disp.colormap) * 255).astype("u1").astype(np.float32) / 255.0)
+                np.ascontiguousarray(colormaps.lut(disp.colormap) * 255).astype("u1").astype(np.float32) / 255.0)
             job.lut_name = disp.colormap
             if self._helper is None:
                 self._helper = ThreadPoolExecutor(max_workers=1, thread_name_prefix="viewer-splat")
