@@ -7,7 +7,7 @@ Coupling for Incompressible SPH. ACM Transactions on Graphics 31(4), 62:1-62:8, 
 The pressure solvers sum over the fluid-boundary pairs from both ends: per fluid particle
 (the pressure force of [AIA12] eq. (10) and its symmetric form, particles.py) and per
 boundary particle (the boundary particles' own densities and pressures). The search pass
-(search.py :func:`~sphfluid.boundary.search.boundary_sums_range`) records the pairs
+(search.py, ``boundary_sums_range``) records the pairs
 fluid-major; :class:`BoundaryPairs` takes them over and groups them by boundary particle.
 """
 
@@ -106,7 +106,7 @@ class BoundaryPairs:
         return int(self.fb_start[-1])
 
     def records(self, parts: int, dim: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-        """Scratch for the density pass to record this step's pairs in (:func:`boundary_sums_range`): ``parts``
+        """Scratch for the density pass to record this step's pairs in (search.boundary_sums_range): ``parts``
         regions of ``cap`` records, one per range of ``parallel.run_indexed``. Returns
         (rec_idx, rec_w, rec_g, cap); :meth:`grow` after an overflow, :meth:`take` after the pass."""
         cap = self.region_cap

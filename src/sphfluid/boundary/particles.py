@@ -124,7 +124,7 @@ class BoundaryParticles:
 
     @property
     def max_candidates(self) -> int:
-        """The most candidates a fluid particle can have (the scratch size of :func:`boundary_sums_range`):
+        """The most candidates a fluid particle can have (the scratch size of search.boundary_sums_range):
         3^dim times the fullest cell of the grid, or the longest candidate list if longer."""
         if getattr(self, "_max_candidates", None) is None:
             full = int(np.diff(self.cell_start).max()) if self.cell_start.shape[0] > 1 else 0
@@ -136,8 +136,8 @@ class BoundaryParticles:
     @property
     def near(self) -> np.ndarray:
         """(n_cells,) uint8: 1 where the 3^dim cells around a cell hold a boundary particle. A fluid
-        particle whose cell is 0 here has no boundary neighbour, and where :func:`boundary_sums_range`
-        searches this grid (no candidate list, :func:`fine_candidates`) it skips the 3^(dim-1) empty
+        particle whose cell is 0 here has no boundary neighbour, and where search.boundary_sums_range
+        searches this grid (no candidate list, search.fine_candidates) it skips the 3^(dim-1) empty
         rows after one load."""
         if getattr(self, "_near", None) is None:
             occupied = (np.diff(self.cell_start) > 0).reshape(tuple(int(d) for d in self.dims[::-1]))
@@ -153,7 +153,7 @@ class BoundaryParticles:
         return self._near
 
     def args(self):
-        """The arrays the Numba passes take, in :func:`boundary_sums_range`' order."""
+        """The arrays the Numba passes take, in search.boundary_sums_range' order."""
         return (self.x, self.volume, self.normal, self.depth, self.origin, self.inv_cell, self.dims, self.strides,
                 self.cell_start, self.near, self.fine_inv, self.fine_dims, self.fine_start, self.fine_idx,
                 self.fine_coarse)

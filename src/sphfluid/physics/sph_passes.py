@@ -77,11 +77,11 @@ def gather_neighbours(nc, row, nbrf, xf, vf, mass, rho, dim, xi0, xi1, xi2, vi0,
 
 def density_pass(x, mass, nbr, nbr_count, period, kern, rest_density, rho, gb, bcount, ncount, bsw, alpha=None,
                  pair_start=None, pidx=None, pf=None, den_min=0.0, pv=None):
-    """Fill rho, ncount (all neighbours), and with ``alpha`` the DFSPH factor and the pair cache: pair p = pair_start[i] + t of particle
-    i has neighbour pidx[p] and pf[p] = V_j grad W_ij (float32, (P, dim)). Streaming 12 bytes
-    per pair makes a sweep less than half as long as gathering the neighbour's position
-    (docs/developer/performance.md), and the minimum image of periodic axes is then applied
-    here only.
+    """Fill rho, ncount (all neighbours), and with ``alpha`` the DFSPH factor and the pair cache:
+    pair p = pair_start[i] + t of particle i has neighbour pidx[p] and pf[p] = V_j grad W_ij
+    (float32, (P, dim)). Streaming 12 bytes per pair makes a sweep less than half as long as
+    gathering the neighbour's position (docs/developer/performance.md), and the minimum image
+    of periodic axes is then applied here only.
 
     With the pair cache, ``pv[p] = m_j (x_ij . grad W_ij) / (r^2 + eta^2)`` (float32) too: the
     viscous weight of the pair in [MFZ97] eq. (8), which :func:`nonpressure_pass` can read
