@@ -20,14 +20,20 @@ poly6 on ``support_radius`` for muller2003, the kernel its density sum uses), so
 particle's position is that particle's own rho / rho_j = 1.
 
 Validity: c(x) is the fraction of the kernel's support that fluid fills (1 inside, 0 far from
-it). Where the *fluid* sum c(x) < :data:`VALID_FRACTION` = 0.2 the value is NaN, never 0.
-DualSPHysics' MeasureTool uses 0.5 (its ``kclimit``), which rejects a sensor on a wall: a point
-on a flat wall under still water has fluid in only half of its support (c = 0.5 minus the gap
-between the wall and the first particles, 0.40-0.50 measured on the tank tests), and one in a 2D
-corner a quarter (about 0.2-0.25). 0.2 keeps the flat wall valid with a factor of two to spare and
-the 2D corner at the edge, while a point in the air becomes invalid about a third of a support
-radius above a free surface (c falls from 0.5 at the surface to 0.2 within 0.3 h for the cubic
-spline), so NaN marks "no fluid here" rather than an extrapolation over a kernel's width.
+it). A point reads NaN, never 0, where the *fluid* sum falls below :data:`VALID_FRACTION` = 0.2
+of what fluid could fill there: ``c(x) < 0.2 a(x)``, with a(x) the *accessible fraction*, the
+kernel-weighted share of the support that lies inside the domain and outside every obstacle
+(:func:`accessible_fraction`: 1 in the interior, 1/2 on a flat wall, 1/4 in a 2D corner, 1/8 in
+a 3D one; walls on periodic axes do not count). In the fluid's interior the rule is c >= 0.2: a
+point in the air becomes invalid about a third of a support radius above a free surface (c falls
+from 0.5 at the surface to 0.2 within 0.3 h for the cubic spline), so NaN marks "no fluid here"
+rather than an extrapolation over a kernel's width. On a wall the same 20 % is taken of the
+half support the fluid can reach: a sensor is valid as soon as the fluid covers a fifth of what
+it could cover there, so the thin film a surge sends along a wall (one or two particles thick,
+c = 0.1-0.2 on a flat wall) is read when it arrives, as a physical pressure sensor would, instead
+of once the flow has thickened. DualSPHysics' MeasureTool uses 0.5 of the full support (its
+``kclimit``) everywhere, which rejects every wall sensor (c = 0.40-0.50 under still water on the
+tank tests).
 
 Wall sensors (the rule agreed with the solvers): a solver that extrapolates a pressure to its
 boundary particles returns ``(x_b, V_b, p_b)`` from ``Solver.boundary_pressure()``; the pressure
@@ -72,8 +78,12 @@ VECTOR_QUANTITIES = ("velocity",)
 QUANTITIES = tuple(UNITS)
 LEVEL_UNIT = "m"
 
-#: a point is in the fluid where the fluid's kernel sum c(x) = sum_j V_j W reaches this (module doc)
+#: a point is in the fluid where the fluid's kernel sum c(x) = sum_j V_j W reaches this fraction of the
+#: accessible fraction a(x) (module doc)
 VALID_FRACTION = 0.2
+#: quadrature nodes per support radius along each axis for a(x) (error well below 1 %: the interior
+#: sum is normalised to 1, a flat wall gives 1/2 by symmetry)
+ACCESSIBLE_NODES = 16
 #: the free surface along a gauge: where c(s) crosses this
 LEVEL_FRACTION = 0.5
 #: gauge samples per particle spacing (spacing <= dx / 4)
@@ -184,6 +194,7 @@ class _Cache:
         self.images: np.ndarray | None = None  # periodic axes: the particle each binned entry copies
         self.bkey = None
         self.bnd: _Sorted | None = None
+        self.access: dict = {}  # points' bytes -> accessible fraction (the walls are static)
 
     def take(self, arr: np.ndarray) -> np.ndarray:
         """A per-particle array in the binned order's indexing (periodic images included)."""
@@ -263,6 +274,47 @@ def check_quantity(quantity: str) -> str:
     return quantity
 
 
+def accessible_fraction(sim, points) -> np.ndarray:
+    """a(x): the share of the kernel's weight, int W(x - y) dy over the support, that lies inside the
+    domain and outside every obstacle (the most of the support fluid can fill; module docstring).
+
+    A quadrature on a lattice of h / ACCESSIBLE_NODES around each point, each node weighted by the
+    share of its cell on the open side of the nearest surface (linear in the signed distance, so a
+    surface cutting through cells costs no first-order error), normalised by the same sum without
+    walls: a(x) = 1 exactly away from them. Walls on periodic axes do not count. Cached per point set
+    (the geometry is static)."""
+    pts = _points(sim, points)
+    c = _cache(sim)
+    key = (pts.tobytes(), c.kern, tuple(getattr(sim.solver, "periodic_axes", ())))
+    got = c.access.get(key)
+    if got is not None:
+        return got
+    h = c.kern.h
+    step = h / ACCESSIBLE_NODES
+    axis = (np.arange(-ACCESSIBLE_NODES, ACCESSIBLE_NODES) + 0.5) * step
+    nodes = np.stack(np.meshgrid(*([axis] * sim.dim), indexing="ij"), -1).reshape(-1, sim.dim)
+    w = c.kern.W(np.linalg.norm(nodes, axis=1))
+    nodes, w = nodes[w > 0.0], w[w > 0.0]
+    lo, hi = np.asarray(sim.geometry.lower, float), np.asarray(sim.geometry.upper, float)
+    walled = np.array([d not in key[2] for d in range(sim.dim)])
+    out = np.empty(pts.shape[0])
+    big = np.where(walled, 0.0, np.inf)  # a periodic axis has no wall
+    for k, p in enumerate(pts):
+        y = p + nodes
+        dist = np.minimum(np.minimum(y - lo + big, hi - y + big).min(axis=1), sim.geometry.obstacle_distance(y))
+        share = np.clip(0.5 + dist / step, 0.0, 1.0)
+        out[k] = float(np.sum(w * share) / np.sum(w))
+    if len(c.access) > 64:  # arbitrary API calls: keep the cache small
+        c.access.clear()
+    c.access[key] = out
+    return out
+
+
+def valid_points(sim, points, csum: np.ndarray) -> np.ndarray:
+    """Where a reading with the fluid kernel sum ``csum`` counts: c >= VALID_FRACTION a(x), c > 0."""
+    return (csum >= VALID_FRACTION * accessible_fraction(sim, points)) & (csum > 0.0)
+
+
 def fluid_fraction(sim, points) -> np.ndarray:
     """c(x) = sum_j V_j W(x - x_j) over the fluid particles (1 inside the fluid, 0 far outside)."""
     pts = _points(sim, points)
@@ -276,7 +328,8 @@ def fluid_fraction(sim, points) -> np.ndarray:
 
 def probe(sim, points, quantity: str) -> np.ndarray:
     """The Shepard-interpolated ``quantity`` at ``points`` ((n, dim) m): (n,) or (n, dim) for velocity,
-    in :data:`UNITS`; NaN where the fluid fraction is below :data:`VALID_FRACTION` (module docstring)."""
+    in :data:`UNITS`; NaN where the fluid fraction is below :data:`VALID_FRACTION` of the accessible
+    fraction (module docstring)."""
     check_quantity(quantity)
     pts = _points(sim, points)
     c = _cache(sim)
@@ -291,7 +344,7 @@ def probe(sim, points, quantity: str) -> np.ndarray:
     csum = np.zeros(n)
     num = np.zeros((n, vals.shape[1]))
     c.fluid.sums(c.kern, pts, c.take(s.mass / s.rho), c.take(vals), csum, num)
-    valid = csum >= VALID_FRACTION
+    valid = valid_points(sim, pts, csum)
     denom = csum.copy()
     if quantity == "pressure":
         bnd, vb, pb = _boundary(sim, c)

@@ -24,6 +24,23 @@ def _box_sim(dim=2, solver="dfsph", L=0.2, fill=None, dx=0.01, **params):
     return Simulation(from_dict(tab))
 
 
+def _accessible_mc(sim, points, samples=200_000, seed=3):
+    """The accessible fraction by Monte Carlo, independent of probes.accessible_fraction's lattice
+    quadrature: kernel-weighted share of uniform random points of the support that lie inside the
+    domain (no obstacles in these tests). Its error is ~1/sqrt(samples) = 0.2 %."""
+    k = sim.solver.kernel(sim.params)
+    kern = SplineKernel.make(k.kind, sim.dim, k.h)
+    rng = np.random.default_rng(seed)
+    off = rng.uniform(-k.h, k.h, (samples, sim.dim))
+    w = kern.W(np.linalg.norm(off, axis=1))
+    lo, hi = np.asarray(sim.geometry.lower), np.asarray(sim.geometry.upper)
+    out = []
+    for p in np.atleast_2d(points):
+        inside = np.all((p + off >= lo) & (p + off <= hi), axis=1)
+        out.append(np.sum(w[inside]) / np.sum(w))
+    return np.array(out)
+
+
 def _brute_shepard(sim, points, values):
     """NumPy all-pairs sum_j V_j A_j W / sum_j V_j W with kernels_cubic's tested SplineKernel: the
     reference the grid search must reproduce (pressure solvers only)."""
@@ -86,7 +103,7 @@ def test_grid_search_matches_an_all_pairs_sum():
     pts = np.concatenate([rng.uniform([0, 0], [0.2, 0.13], (200, 2)), [[0, 0], [0.2, 0.0], [0.0, 0.05]]])
     ref, c = _brute_shepard(sim, pts, sim.state.v)
     got = sim.probe(pts, "velocity")
-    ok = c >= probes.VALID_FRACTION
+    ok = c >= probes.VALID_FRACTION * _accessible_mc(sim, pts)
     assert ok.sum() > 100 and (~ok).sum() > 10
     np.testing.assert_allclose(got[ok], ref[ok], rtol=1e-10, atol=1e-12)
     assert np.all(np.isnan(got[~ok]))
@@ -111,6 +128,48 @@ def test_periodic_axis_sees_the_images():
     p = sim.probe([[0.0, 0.1], [0.2, 0.1], [0.05, 0.1]], "pressure")
     assert abs(p[0]) < 1e-9 and abs(p[1]) < 1e-9  # sin is odd about the face: the images cancel it
     assert p[2] == pytest.approx(1.0, abs=0.05)  # the peak, smoothed by the kernel (h = 0.1 period)
+
+
+@pytest.mark.parametrize("dim", (2, 3))
+def test_accessible_fraction_at_walls_corners_and_obstacles(dim):
+    """a(x) = 1 in the interior, 1/2 on a flat wall and 2^-k in a corner of k walls, exactly, by the
+    symmetry of a radial kernel about each wall plane; Monte Carlo agrees elsewhere (its 0.2 % error)."""
+    sim = _box_sim(dim, "dfsph", fill=0.1)
+    mid = [0.1] * (dim - 1)
+    pts = np.array([mid + [0.2], mid[:-1] + [0.0, 0.2] if dim == 3 else [0.0, 0.2], [0.1] * (dim - 1) + [0.0],
+                    [0.0] * dim, [0.0] * (dim - 1) + [0.2]])
+    a = probes.accessible_fraction(sim, pts)
+    np.testing.assert_allclose(a, [1.0, 0.5, 0.5, 0.5 ** dim, 0.5 ** (dim - 1)], atol=1e-12)
+    h = sim.params.support_radius
+    rng = np.random.default_rng(1)
+    near = rng.uniform(0.0, h, (6, dim))  # near the corner at the origin: between the exact cases
+    np.testing.assert_allclose(probes.accessible_fraction(sim, near), _accessible_mc(sim, near), atol=0.01)
+    # a circle/sphere obstacle of radius 10 h: a point on its surface sees a little more than half
+    tab = {"dimension": dim, "solver": "dfsph", "end_time": 1.0,
+           "domain": {"lower": [0.0] * dim, "upper": [2.0] * dim},
+           "fluid": [{"shape": "box", "lower": [0.0] * dim, "upper": [0.2] * dim}],
+           "obstacle": [{"shape": "circle" if dim == 2 else "sphere", "center": [1.0] * dim, "radius": 10 * h}],
+           "parameters": {"particle_spacing": 0.01}}
+    obs = Simulation(from_dict(tab))
+    a = probes.accessible_fraction(obs, [[1.0] * (dim - 1) + [1.0 + 10 * h]])
+    assert 0.5 < a[0] < 0.55
+
+
+def test_a_thin_film_on_a_wall_is_read():
+    """Sparse fluid along the floor (a surge's leading film: a third of one particle layer): its fluid
+    fraction at the floor, about 0.1-0.2, is under VALID_FRACTION = 0.2 of the full support but over 0.2
+    of the half support the wall leaves, so the floor sensor reads the film's pressure; a dry stretch
+    of the floor stays NaN."""
+    sim = _box_sim(2, "deltasph", fill=0.01)  # one particle layer, 1 cm, on a 0.2 m floor
+    order = np.argsort(sim.state.x[:, 0])
+    lifted = order[np.arange(order.size) % 3 != 0]
+    sim.state.x[lifted, 1] = 0.35  # two particles in three out of reach, up in the air
+    sim.state.p[:] = 500.0
+    floor = np.array([[0.1, 0.0], [0.1, 0.1]])
+    c = probes.fluid_fraction(sim, floor)
+    assert 0.05 < c[0] < probes.VALID_FRACTION  # the full-support rule (c >= 0.2) would read NaN here
+    p = sim.probe(floor, "pressure")
+    assert p[0] == pytest.approx(500.0, rel=1e-9) and np.isnan(p[1])
 
 
 def test_nan_outside_the_fluid_and_shapes():
@@ -242,7 +301,7 @@ def test_boundary_pressure_joins_the_pressure_sum_but_not_validity():
     wb = kern.W(np.linalg.norm(pts[:, None] - b.x[None], axis=-1)) * b.volume
     ref = (wf @ sim.state.p + wb @ pb) / (wf.sum(1) + wb.sum(1))
     got = sim.probe(pts, "pressure")
-    valid = wf.sum(1) >= probes.VALID_FRACTION
+    valid = wf.sum(1) >= probes.VALID_FRACTION * _accessible_mc(sim, pts)
     assert list(valid) == [True, True, True, False, True]
     np.testing.assert_allclose(got[valid], ref[valid], rtol=1e-10)
     assert np.isnan(got[3])  # a dry wall: boundary particles alone do not make a reading

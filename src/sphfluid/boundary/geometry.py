@@ -85,7 +85,13 @@ class Geometry:
         a lower bound outside. Used by tests and by scene sampling, not in the hot loop.
         """
         x = np.asarray(x, dtype=np.float64)
-        dist = np.minimum((x - self.lower).min(axis=1), (self.upper - x).min(axis=1))
+        walls = np.minimum((x - self.lower).min(axis=1), (self.upper - x).min(axis=1))
+        return np.minimum(walls, self.obstacle_distance(x))
+
+    def obstacle_distance(self, x: np.ndarray) -> np.ndarray:
+        """:meth:`signed_distance` to the obstacles alone (inf where there are none)."""
+        x = np.asarray(x, dtype=np.float64)
+        dist = np.full(x.shape[0], np.inf)
         for q in range(self.n_polytopes):
             rows = self.planes[self.poly_start[q]: self.poly_start[q + 1]]
             dist = np.minimum(dist, (x @ rows[:, :-1].T - rows[:, -1]).max(axis=1))
