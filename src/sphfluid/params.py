@@ -247,6 +247,15 @@ def for_solver(solver: str) -> list[Param]:
     return [p for p in all_parameters() if p.applies_to(solver)]
 
 
+def reads(solver: str, name: str) -> bool:
+    """Whether ``solver`` reads the parameter ``name``, from its declaration (``Param.solvers``).
+
+    For code that sets a parameter only where it has an effect: it asks the declarations, not
+    the solver's name. An undeclared name raises ParameterError.
+    """
+    return declaration(name).applies_to(solver)
+
+
 class Params:
     """The current values of every parameter for one simulation (``sim.params``).
 

@@ -40,7 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .validate import CaseResult, Check, _plt, _save, _scene, _sim
+from ..params import reads
+from .helpers import CaseResult, Check, make_scene, make_simulation, pyplot, save_plot
 
 SIDE = 0.16  # m
 SIGMA = 1.0  # N/m
@@ -70,10 +71,10 @@ def case_droplet(solver="dfsph", out=Path("."), resolution=32, t_end=T_END, **kw
     box = 2.9 * SIDE  # domain half-width: the walls are 2.4 a from the square's sides
     params = {"particle_spacing": dx, "viscosity": VISCOSITY, "surface_tension": SIGMA, "gravity": [0.0, 0.0],
               "rest_density": REST_DENSITY, "time_step": 0.002, "csf_surface_tension": True}
-    if solver == "wcsph":
+    if reads(solver, "expected_max_speed"):
         params.update(expected_max_speed=0.5)  # the capillary speed sigma / mu is 0.1 m/s
     params.update(kw)
-    sim = _sim(_scene(2, (-box, -box), (box, box), [{"shape": "box", "lower": [-half, -half],
+    sim = make_simulation(make_scene(2, (-box, -box), (box, box), [{"shape": "box", "lower": [-half, -half],
                                                       "upper": [half, half]}], solver, **params))
     sigma = float(sim.params.surface_tension)
     n = sim.state.n
@@ -116,7 +117,7 @@ def case_droplet(solver="dfsph", out=Path("."), resolution=32, t_end=T_END, **kw
     res.notes.append(f"roundness spread {spread:.3f} (start {hist[0, 2]:.3f}); largest speed over the last "
                      f"{T_AVERAGE:g} s {vmax_late:.2e} m/s (capillary speed sigma/mu = "
                      f"{sigma / max(float(sim.params.viscosity), 1e-30):.2e} m/s)")
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.4))
     pmax = max(2.0 * jump_ref, float(np.percentile(p_avg, 99)))
     sc = ax[0].scatter(x_avg[:, 0], x_avg[:, 1], c=p_avg, s=max(1.0, 3000.0 / n), cmap="viridis", vmin=0, vmax=pmax)
@@ -144,24 +145,4 @@ def case_droplet(solver="dfsph", out=Path("."), resolution=32, t_end=T_END, **kw
     ax[2].axvspan(t_end - T_AVERAGE, t_end, color="C1", alpha=0.08)
     ax[2].set(xlabel="t (s)", ylim=(0, 2.0), title="history")
     ax[2].legend(fontsize=7)
-    return _save(fig, res, out)
-
-
-def main(argv=None) -> int:
-    """``python -m sphfluid.validate_droplet [SOLVER] [RESOLUTION] [OUT]`` (until validate.py registers the case)."""
-    import sys
-    import time
-
-    from .validate import format_table
-
-    args = sys.argv[1:] if argv is None else argv
-    t0 = time.perf_counter()
-    res = case_droplet(args[0] if args else "dfsph", Path(args[2] if len(args) > 2 else "validation"),
-                       int(args[1]) if len(args) > 1 else 32)
-    res.wall = time.perf_counter() - t0
-    print(format_table([res]))
-    return 0 if res.passed else 1
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
+    return save_plot(fig, res, out)

@@ -37,8 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .guard import UnstableSimulation
-from .validate import G, CaseResult, Check, make_scene, make_simulation, pyplot, read_reference, save_plot
+from ..guard import UnstableSimulation
+from ..params import reads
+from .helpers import G, CaseResult, Check, make_scene, make_simulation, pyplot, read_reference, save_plot
 
 H = 0.3  # m, the column height
 TANK = (1.61, 0.6)  # m
@@ -108,7 +109,7 @@ def run_lobovsky(solver: str, resolution: int, t_end_T: float = LEVEL_T_MAX + 0.
     """Run the case; returns (T, p* (steps, 4), h/H (steps, 4), the Simulation)."""
     dx = H / resolution
     params = {"particle_spacing": dx, "viscosity": 1e-3, "surface_tension": 0.0}
-    if solver in ("deltasph", "wcsph"):
+    if reads(solver, "expected_max_speed"):
         params["expected_max_speed"] = EXPECTED_MAX_SPEED
     params.update(kw)
     sim = make_simulation(make_scene(2, (0.0, 0.0), TANK, [{"shape": "box", "lower": [0.0, 0.0],

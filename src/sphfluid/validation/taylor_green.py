@@ -76,8 +76,9 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
-from .physics.kernels_cubic import kernel_w
-from .validate import CaseResult, Check, _plt, _save, _scene, _sim
+from ..params import reads
+from ..physics.kernels_cubic import kernel_w
+from .helpers import CaseResult, Check, make_scene, make_simulation, pyplot, save_plot
 
 RE = 100.0
 SHIFT_CLUMPING = {"diffusion_number": 0.1, "iterations": 2}  # R = 0.2, n = 4 (the module's defaults)
@@ -196,8 +197,8 @@ def case_taylor_green(solver="dfsph", out=Path("."), resolution=50, t_end=2.0, s
     ``perturbation`` (of the start lattice, in spacings) and ``relax_steps`` switch the case's
     ingredients off for the comparisons of the module doc; ``kw`` overrides scene parameters.
     """
-    from .physics.periodic_neighbors import make_periodic
-    from .physics.shifting import shift_particles
+    from ..physics.periodic_neighbors import make_periodic
+    from ..physics.shifting import shift_particles
 
     res = CaseResult("taylor-green")
     t0 = time.perf_counter()
@@ -206,10 +207,11 @@ def case_taylor_green(solver="dfsph", out=Path("."), resolution=50, t_end=2.0, s
     dx = L / resolution
     params = {"particle_spacing": dx, "viscosity": rho0 * nu, "surface_tension": 0.0, "gravity": [0.0, 0.0],
               "smoothing_ratio": 2.5, "time_step": 0.01}
-    if solver == "dfsph":
-        params.update(dfsph_free_surface=False, dfsph_density_tolerance=0.5, dfsph_divergence_tolerance=1.0)
+    # a closed periodic box has no free surface; the tolerances of the pressure solve that sets the density
+    solve = dict(dfsph_free_surface=False, dfsph_density_tolerance=0.5, dfsph_divergence_tolerance=1.0)
+    params.update({k: v for k, v in solve.items() if reads(solver, k)})
     params.update(kw)
-    sim = _sim(_scene(2, (0, 0), (L, L), [{"shape": "box", "lower": [0, 0], "upper": [L, L]}], solver, **params))
+    sim = make_simulation(make_scene(2, (0, 0), (L, L), [{"shape": "box", "lower": [0, 0], "upper": [L, L]}], solver, **params))
     # perturb the lattice, then let the solver relax it at rest (velocities zeroed after each step)
     rng = np.random.default_rng(seed)
     sim.state.x[:] = np.mod(sim.state.x + rng.uniform(-perturbation, perturbation, sim.state.x.shape) * dx, L)
@@ -279,7 +281,7 @@ def case_taylor_green(solver="dfsph", out=Path("."), resolution=50, t_end=2.0, s
                       f"{int(sh[:, 2].sum())} times" if shifting else "no shifting") +
                      f"; wall {time.perf_counter() - t0:.0f} s (field maximum {t_field:.1f} s)")
 
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(1, 3, figsize=(15, 4.4))
     tt = np.linspace(0.0, t_end, 200)
     ax[0].semilogy(t, rec[:, 6], "-", lw=1.2, label="largest field speed (checked)")
@@ -307,4 +309,4 @@ def case_taylor_green(solver="dfsph", out=Path("."), resolution=50, t_end=2.0, s
     fig.colorbar(im, ax=ax[2], label="speed of the SPH field (m/s)")
     ax[2].set(aspect="equal", xlim=(0, L), ylim=(0, L), title=f"interpolated field and particles, t = {t[-1]:.2f} s")
     ax[2].legend(fontsize=8, loc="upper right")
-    return _save(fig, res, out)
+    return save_plot(fig, res, out)
