@@ -1,6 +1,7 @@
 """Throughput of the boundary-particle solvers on a 3D dam-break scene.
 
-    python -m sphfluid.bench_solvers [--solver dfsph] [--span 1.0] [--spacing 0.025]
+    sphfluid bench --solvers dfsph [--span 1.0]
+    python -m sphfluid.bench.solvers [--solver dfsph] [--span 1.0] [--spacing 0.025]
 
 The scene: a tank 4 m long (x), 1.5 m high (y, up) and 3 m wide (z); a 1 m
 cube of water against the x = 0 end, centred across the width (z from 1 to 2 m);
@@ -26,8 +27,8 @@ import argparse
 import time
 from dataclasses import asdict, dataclass
 
-from . import parallel
-from .scenes import from_dict
+from .. import parallel
+from ..scenes import from_dict
 
 TANK = (4.0, 1.5, 3.0)
 #: the side-by-side measurement that replaced the former target (particle-simulated-seconds per wall second,
@@ -78,7 +79,7 @@ class BenchResult:
 def benchmark(solver: str = "dfsph", span: float = 1.0, spacing: float = 0.025, progress=None,
               **parameters) -> BenchResult:
     """Run the scene for ``span`` simulated seconds (after one warm-up step) and time it."""
-    from .simulation import Simulation  # noqa: PLC0415
+    from ..simulation import Simulation  # noqa: PLC0415
 
     sim = Simulation(dam_break_scene(solver, spacing, **parameters))
     t0 = time.perf_counter()
@@ -109,22 +110,31 @@ def benchmark_dfsph(span: float = 1.0, spacing: float = 0.025, **parameters) -> 
     return benchmark("dfsph", span, spacing, **parameters)
 
 
+def report(solvers=("dfsph",), span: float = 1.0, spacing: float = 0.025, out=print) -> list[BenchResult]:
+    """Benchmark each solver in turn and print the table (``sphfluid bench --solvers``)."""
+    out(f"{'solver':8s} {'particles':>9s} {'sim s':>6s} {'wall s':>7s} {'steps':>5s} {'mean dt':>8s} "
+        f"{'iters':>6s} {'max avg err':>11s} {'particle-s/s':>12s}")
+    results = []
+    for name in solvers:
+        r = benchmark(name, span, spacing)
+        results.append(r)
+        out(f"{name:8s} {r.particles:9d} {r.simulated:6.3f} {r.wall:7.2f} {r.steps:5d} {r.mean_dt * 1e3:6.2f}ms "
+            f"{r.mean_iterations:6.1f} {r.max_density_error_avg * 100:10.3f}% {r.throughput:12.0f}")
+    out(SIDE_BY_SIDE)
+    out(f"threads: {parallel.threads()}")
+    return results
+
+
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="sphfluid-bench-solvers",
+    """``python -m sphfluid.bench.solvers``: the table of :func:`report` without the main CLI."""
+    ap = argparse.ArgumentParser(prog="python -m sphfluid.bench.solvers",
                                  description="Throughput of the boundary-particle solvers on the 3D dam-break "
                                              "benchmark scene.")
     ap.add_argument("--solver", action="append", help="solver(s) to time (default: dfsph)")
     ap.add_argument("--span", type=float, default=1.0, help="simulated seconds to time (default 1.0)")
     ap.add_argument("--spacing", type=float, default=0.025, help="particle spacing in m (default 0.025)")
     args = ap.parse_args(argv)
-    print(f"{'solver':8s} {'particles':>9s} {'sim s':>6s} {'wall s':>7s} {'steps':>5s} {'mean dt':>8s} "
-          f"{'iters':>6s} {'max avg err':>11s} {'particle-s/s':>12s}")
-    for name in args.solver or ["dfsph"]:
-        r = benchmark(name, args.span, args.spacing)
-        print(f"{name:8s} {r.particles:9d} {r.simulated:6.3f} {r.wall:7.2f} {r.steps:5d} {r.mean_dt * 1e3:6.2f}ms "
-              f"{r.mean_iterations:6.1f} {r.max_density_error_avg * 100:10.3f}% {r.throughput:12.0f}")
-    print(SIDE_BY_SIDE)
-    print(f"threads: {parallel.threads()}")
+    report(args.solver or ["dfsph"], args.span, args.spacing)
     return 0
 
 

@@ -47,13 +47,13 @@ from typing import Callable
 
 import numpy as np
 
-from . import __version__
-from . import scenes as _scenes
-from .guard import UnstableSimulation
-from .neighbors import BruteForceNeighbors, NeighborGrid
-from .params import Params
-from .scenes.sampling import sample_fluid
-from .simulation import Simulation
+from .. import __version__
+from .. import scenes as _scenes
+from ..guard import UnstableSimulation
+from ..neighbors import BruteForceNeighbors, NeighborGrid
+from ..params import Params
+from ..scenes.sampling import sample_fluid
+from ..simulation import Simulation
 
 SCENE = "dam-break"
 SOLVER = "muller2003"
