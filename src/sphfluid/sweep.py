@@ -69,7 +69,6 @@ affected ones. The results go to ``OUT/results.csv`` and ``OUT/results.parquet``
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import itertools
 import json
@@ -722,49 +721,3 @@ def _decl(name: str):
 def _short(name: str) -> str:
     d = _decl(name)
     return d.symbol if d is not None and d.symbol else name
-
-
-# --- command line ----------------------------------------------------------------------------
-
-def build_parser(parser: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
-    p = parser or argparse.ArgumentParser(prog="sphfluid sweep", description="Run a parameter study on Dask.")
-    p.add_argument("sweep", metavar="SWEEP.toml", help="the sweep file (see docs/outputs.md)")
-    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
-                   help="Dask scheduler address (tcp://host:8786); default: a LocalCluster on this machine")
-    p.add_argument("--workers", type=int, default=2, metavar="N",
-                   help="LocalCluster worker processes, one thread each (default 2)")
-    p.add_argument("--out", metavar="DIR", default=None, help="results folder (default ./sweep-NAME)")
-    p.add_argument("--no-plot", action="store_true", help="skip metrics.png")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
-    return p
-
-
-def main(argv: list[str] | None = None) -> int:
-    """``sphfluid sweep``: 0 all cases done, 1 some cases failed, 2 bad input or unwritable output."""
-    return run_args(build_parser().parse_args(argv))
-
-
-def run_args(args: argparse.Namespace) -> int:
-    """Run from parsed arguments (for a ``sweep`` sub-parser filled by :func:`build_parser`)."""
-    if args.workers < 1:
-        print(f"sphfluid: error: --workers: {args.workers}: must be >= 1", file=sys.stderr)
-        return 2
-    try:
-        res = run_sweep(args.sweep, scheduler=args.scheduler, workers=args.workers, out=args.out,
-                        quiet=args.quiet, plot=not args.no_plot)
-    except SweepError as exc:
-        print(f"sphfluid: error: {exc}", file=sys.stderr)
-        return 2
-    except OutputError as exc:
-        print(f"sphfluid: error: {exc.path}: (write): {exc.reason}", file=sys.stderr)
-        return 2
-    except ImportError as exc:  # dask or pandas missing
-        print(f"sphfluid: error: sweep: needs {exc.name or exc}; pip install 'sphfluid[sweep]'", file=sys.stderr)
-        return 2
-    print(f"{res.ran} cases run, {res.skipped} reused, {len(res.failed)} failed; results in {res.out}"
-          + (f", plot {res.plot}" if res.plot else ""))
-    return 1 if res.failed else 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
