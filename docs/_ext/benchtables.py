@@ -2,7 +2,7 @@
 
 A page that contains the line ``<!-- benchmarks:tables -->`` gets, in its place, one
 section per ``benchmarks/*.json`` file: the machine it was measured on, then the
-throughput, linear-cost, start-up and neighbour-search tables of ``bench.py``. The
+throughput, linear-cost, start-up and neighbour-search tables of ``sphfluid.bench.throughput``. The
 tables are made when the page is read, so a new or regenerated JSON file shows up at
 the next build without editing any page.
 """

@@ -255,8 +255,8 @@ def test_hydrostatic_start_density():
 def test_lobovsky_figures_of_the_experiment():
     """The case's fluctuation and impact definitions applied to the experiment's raw record give the
     reference README's figures (computed independently when the data were collected)."""
-    from sphfluid.validate import read_reference
-    from sphfluid.validate_lobovsky import first_rise, fluctuation, window_mean
+    from sphfluid.validation import read_reference
+    from sphfluid.validation.lobovsky import first_rise, fluctuation, window_mean
 
     d = read_reference("dam_break_lobovsky2014_H300_pressure.csv")
     T = d["T"]
@@ -269,7 +269,7 @@ def test_lobovsky_figures_of_the_experiment():
 def test_level_rms_is_a_time_average():
     """level_rms integrates over the simulation's samples: a constant offset gives itself, and a spike of
     one step out of N weighs 1/N (not the weight of the nearest experimental sample)."""
-    from sphfluid.validate_lobovsky import level_rms
+    from sphfluid.validation.lobovsky import level_rms
 
     T_exp = np.linspace(0.0, 6.0, 61)
     h_exp = 0.1 + 0.02 * T_exp

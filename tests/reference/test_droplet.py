@@ -1,4 +1,4 @@
-"""CSF surface tension (physics/csf.py) and the square-droplet case (validate_droplet.py).
+"""CSF surface tension (physics/csf.py) and the square-droplet case (validation/droplet.py).
 
 Layers (STYLE.md 9): the curvature and the delta function of the CSF passes on shapes whose
 answer is geometry (rings and shells of particles: kappa = (dim - 1) / r; a flat lattice:
@@ -18,7 +18,7 @@ import pytest
 from sphfluid.neighbors import BruteForceNeighbors
 from sphfluid.physics import csf
 from sphfluid.physics.kernels_cubic import CUBIC, WENDLAND, SplineKernel
-from sphfluid.validate_droplet import case_droplet, outer_radius_spread
+from sphfluid.validation.droplet import case_droplet, outer_radius_spread
 
 RHO0 = 1000.0
 

@@ -1,4 +1,4 @@
-"""Particle shifting (physics/shifting.py) and a quick Taylor-Green vortex (validate_taylor_green.py).
+"""Particle shifting (physics/shifting.py) and a quick Taylor-Green vortex (validation/taylor_green.py).
 
 The shifting pass is checked on lattices with known answers: nothing moves on a perfect
 lattice, disorder relaxes, the centre of mass stays, the velocity correction follows a smooth
@@ -13,11 +13,11 @@ import math
 import numpy as np
 import pytest
 
-from sphfluid import validate as V
+from sphfluid import validation as V
 from sphfluid.physics.kernels_cubic import CUBIC, SplineKernel
 from sphfluid.physics.periodic_neighbors import PeriodicNeighborGrid
 from sphfluid.physics.shifting import MAX_SHIFT, shift_particles, shift_pass
-from sphfluid.validate_taylor_green import (
+from sphfluid.validation.taylor_green import (
     case_taylor_green,
     field_max_speed,
     field_speed,
@@ -136,7 +136,7 @@ def test_walls_enter_through_the_boundary_particles():
     # a block filling a walled tank is at rest: the boundary sums complete the lattice, so the
     # shift is small; without them the particles next to the walls are pulled into the walls
     dx = 0.02
-    sim = V._sim(V._scene(2, (0, 0), (0.4, 0.4), [{"shape": "box", "lower": [0, 0], "upper": [0.4, 0.4]}], "dfsph",
+    sim = V.make_simulation(V.make_scene(2, (0, 0), (0.4, 0.4), [{"shape": "box", "lower": [0, 0], "upper": [0.4, 0.4]}], "dfsph",
                           particle_spacing=dx, gravity=[0.0, 0.0]))
     s = sim.state
     x0 = s.x.copy()
@@ -149,7 +149,7 @@ def test_walls_enter_through_the_boundary_particles():
 
 
 def test_shift_particles_needs_a_boundary_particle_solver():
-    sim = V._sim(V._scene(2, (0, 0), (0.2, 0.2), [{"shape": "box", "lower": [0, 0], "upper": [0.1, 0.1]}],
+    sim = V.make_simulation(V.make_scene(2, (0, 0), (0.2, 0.2), [{"shape": "box", "lower": [0, 0], "upper": [0.1, 0.1]}],
                           "muller2003", particle_spacing=0.01))
     with pytest.raises(ValueError, match="boundary-particle solver"):
         shift_particles(sim, dt=0.001)

@@ -389,7 +389,7 @@ def test_version(capsys):
 # --- bench helpers (no targets here: they are machine properties, see benchmarks/) -------
 
 def test_bench_builds_the_asked_particle_count_with_a_stable_time_step():
-    from sphfluid import bench
+    from sphfluid.bench import throughput as bench
 
     sim = bench.build(2, 3000)
     assert abs(sim.state.n / 3000 - 1) <= bench.COUNT_TOLERANCE
@@ -403,7 +403,7 @@ def test_bench_builds_the_asked_particle_count_with_a_stable_time_step():
 def test_bench_throughput_reports_the_median_of_its_windows():
     """Each window is a fresh run of the same start; the row's figure (and verdict) is the median
     window's, and every window's figure is kept."""
-    from sphfluid import bench
+    from sphfluid.bench import throughput as bench
 
     row = bench.measure_throughput(2, 2000, min_wall=0.0, min_steps=3, repeats=3)
     assert len(row["windows"]) == 3

@@ -199,7 +199,7 @@ def test_sweep_one_case(capsys, tmp_path):
 # --- validate -----------------------------------------------------------------------------------------------
 
 def test_validate_lists_its_cases_refuses_unknown_ones_and_forwards_its_arguments(capsys, tmp_path, monkeypatch):
-    from sphfluid import validate as V
+    from sphfluid import validation as V
 
     rc, out, _ = run_cli(capsys, "validate", "--help")
     assert rc == 0 and "--solver" in out
@@ -207,9 +207,27 @@ def test_validate_lists_its_cases_refuses_unknown_ones_and_forwards_its_argument
     assert rc == 2 and "no-such-case" in err
     rc, _, err = run_cli(capsys, "validate", "--solver", "nope")
     assert rc == 2 and "--solver" in err
-    # the cases themselves are tests/reference/test_validation.py's; here only what reaches validate.main
+    # the cases themselves are tests/reference/test_validation.py's; here only what reaches run_case
     seen = []
-    monkeypatch.setattr(V, "main", lambda argv: seen.append(list(argv)) or 0)
-    rc, _, _ = run_cli(capsys, "validate", "hydrostatic", "--solver", "wcsph", "--out", tmp_path / "plots")
+
+    def record(name, solver, out, **kw):
+        seen.append((name, solver, out, kw))
+        return V.CaseResult(name, [V.Check("q", 0.0, 1.0, "s")])
+
+    monkeypatch.setattr(V, "run_case", record)
+    rc, out, _ = run_cli(capsys, "validate", "hydrostatic", "--solver", "wcsph", "--out", tmp_path / "plots")
+    assert rc == 0 and "all checks pass" in out
+    assert seen == [("hydrostatic", "wcsph", tmp_path / "plots", {})]
+    # --resolution reaches the cases that declare it, --compare-dfsph only lobovsky; no --solver: each case's own
+    seen.clear()
+    rc, _, _ = run_cli(capsys, "validate", "incompressibility", "lobovsky", "poiseuille", "--resolution", "12",
+                       "--compare-dfsph")
     assert rc == 0
-    assert seen == [["hydrostatic", "--solver", "wcsph", "--out", str(tmp_path / "plots")]]
+    assert [(n, s, kw) for n, s, _, kw in seen] == [
+        ("incompressibility", None, {}), ("lobovsky", None, {"resolution": 12, "compare_dfsph": True}),
+        ("poiseuille", None, {"resolution": 12})]
+    # the default: every registered case, in the registry's order
+    seen.clear()
+    assert run_cli(capsys, "validate")[0] == 0
+    assert [n for n, *_ in seen] == list(V.CASES) == ["dam-break", "hydrostatic", "poiseuille", "droplet",
+                                                       "taylor-green", "incompressibility", "lobovsky"]

@@ -147,7 +147,7 @@ def tank():
     hydrostatic validation case, so that it comes to rest quickly)."""
     sim = _box_sim(2, "dfsph", fill=0.2, viscosity=6.0, surface_tension=0.0, time_step=0.002)
     sim.run(until=0.3)
-    H = float(sim.state.mass.sum() / (RHO0 * 0.2))  # mass-conserving free-surface height (validate.py)
+    H = float(sim.state.mass.sum() / (RHO0 * 0.2))  # mass-conserving free-surface height (validation/hydrostatic.py)
     return sim, H
 
 
@@ -164,7 +164,7 @@ def _mean_pressure(sim, points, steps=20):
 
 def test_hydrostatic_pressure_reads_rho_g_depth(tank):
     """p(d) = rho0 g d within rho0 g dx: the free surface's height is resolved to about one particle
-    spacing (the top layer settles 0.15-0.3 dx below H; validate.case_hydrostatic's docstring)."""
+    spacing (the top layer settles 0.15-0.3 dx below H; validation.hydrostatic.case_hydrostatic's docstring)."""
     sim, H = tank
     dx = sim.params.particle_spacing
     h = sim.params.support_radius

@@ -360,7 +360,7 @@ class ParticleSolver(Solver):
         if nu > 0.0:
             dt = min(dt, 0.125 * (0.5 * h) ** 2 / nu)
         if params.csf_surface_tension and params.surface_tension > 0.0:
-            # capillary limit of the CSF force: measured on the square droplet (validate_droplet.py,
+            # capillary limit of the CSF force: measured on the square droplet (validation/droplet.py,
             # mu = 3 Pa s), stable below ~0.025 sqrt(rho0 dx^3 / sigma), 16x stricter than
             # Brackbill et al.'s capillary-wave bound sqrt(rho dx^3 / (2 pi sigma))
             dx = params.particle_spacing
