@@ -8,6 +8,7 @@ same code as the full validation, and must pass looser, stated tolerances.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -155,3 +156,13 @@ def test_cases_ask_the_parameter_declarations_what_a_solver_reads():
     assert all(reads(s, "viscosity") for s in ("muller2003", "wcsph", "pcisph", "dfsph", "deltasph"))
     with pytest.raises(ParameterError):
         reads("dfsph", "no_such_parameter")
+
+
+def test_reference_tables_are_read_from_the_package_data(monkeypatch):
+    # the copy shipped in the wheel (pyproject package-data: sphfluid/data/reference), not a source tree's
+    import sphfluid
+
+    monkeypatch.delenv("SPHFLUID_REFERENCE", raising=False)
+    shipped = Path(sphfluid.__file__).resolve().parent / "data" / "reference"
+    assert V.reference_dir() == shipped
+    assert len(V.read_reference("dam_break_lobovsky2014_H300_water_level.csv")["T"]) > 10
