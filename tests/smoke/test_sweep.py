@@ -24,6 +24,7 @@ pytest.importorskip("pandas")
 pytest.importorskip("scipy")
 
 from sphfluid import sweep as S  # noqa: E402
+from sphfluid.cli import main as cli_main  # noqa: E402
 
 
 def sweep_file(tmp_path: Path, body: str, name: str = "s.toml") -> Path:
@@ -209,16 +210,17 @@ def test_resume_skips_finished_cases(tmp_path, cluster, monkeypatch):
 
 def test_cli_main(tmp_path, cluster, capsys):
     p = sweep_file(tmp_path, BASE.format(steps=50, k="[500.0, 1000.0]"))
-    assert S.main([str(p), "--scheduler", cluster.scheduler_address, "--out", str(tmp_path / "o"), "--quiet"]) == 0
+    assert cli_main(["sweep", str(p), "--scheduler", cluster.scheduler_address, "--out", str(tmp_path / "o"),
+                     "--quiet"]) == 0
     assert "2 cases run" in capsys.readouterr().out
     assert (tmp_path / "o" / "metrics.png").exists()
     # bad input and an unwritable results folder: exit 2 with the reason
     bad = sweep_file(tmp_path, 'scene = "dam-break"\n[grid]\nnot_a_parameter = [1.0]', "bad.toml")
-    assert S.main([str(bad), "--quiet"]) == 2
+    assert cli_main(["sweep", str(bad), "--quiet"]) == 2
     assert "not_a_parameter" in capsys.readouterr().err
     blocker = tmp_path / "file.txt"
     blocker.write_text("x")
-    assert S.main([str(p), "--out", str(blocker / "out"), "--quiet"]) == 2
+    assert cli_main(["sweep", str(p), "--out", str(blocker / "out"), "--quiet"]) == 2
     assert "Not a directory" in capsys.readouterr().err
 
 
