@@ -71,7 +71,7 @@ def case_droplet(solver="dfsph", out=Path("."), resolution=32, t_end=T_END, **kw
     box = 2.9 * SIDE  # domain half-width: the walls are 2.4 a from the square's sides
     params = {"particle_spacing": dx, "viscosity": VISCOSITY, "surface_tension": SIGMA, "gravity": [0.0, 0.0],
               "rest_density": REST_DENSITY, "time_step": 0.002, "csf_surface_tension": True}
-    if reads(solver, "expected_max_speed"):
+    if reads(solver, "density_variation"):  # WCSPH's sound speed c_s = v_max / sqrt(eta)
         params.update(expected_max_speed=0.5)  # the capillary speed sigma / mu is 0.1 m/s
     params.update(kw)
     sim = make_simulation(make_scene(2, (-box, -box), (box, box), [{"shape": "box", "lower": [-half, -half],

@@ -78,7 +78,9 @@ def case_hydrostatic(solver="dfsph", out=Path("."), resolution=40, **kw) -> Case
     dx = Hf / resolution
     rho0 = 1000.0
     params = {"particle_spacing": dx, "viscosity": 6.0, "surface_tension": 0.0, "time_step": 0.002}
-    if reads(solver, "expected_max_speed"):  # the weakly compressible solvers' sound speed
+    if reads(solver, "density_variation"):
+        # WCSPH's sound speed c_s = v_max / sqrt(eta): 20 m/s. deltasph (c0 = sound_speed_ratio * v_max) keeps
+        # its default v_max: at 2 m/s its bottom pressure is 2.9 % off (measured at H/dx = 40; 1.6 % at 5 m/s)
         params.update(expected_max_speed=2.0)
     params.update(kw)
     sim = make_simulation(make_scene(2, (0, 0), (W, 1.5 * Hf), [{"shape": "box", "lower": [0, 0], "upper": [W, Hf]}], solver,
