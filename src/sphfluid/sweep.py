@@ -84,7 +84,7 @@ from typing import Any
 
 from . import params as P
 from . import scenes as _scenes
-from .io.formats import OutputError, atomic_file, ensure_dir
+from .io.formats import atomic_file, ensure_dir
 
 METRICS: dict[str, tuple[str, str]] = {
     "surge_front": ("m", "surge front x at surge_time"),
