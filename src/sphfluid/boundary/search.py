@@ -235,7 +235,7 @@ def boundary_sums_range(x, bx, bvol, bnormal, bdepth, origin, inv_cell, dims, st
             w = kernel_w(r, h, kind, kw)
             sw += vb * w
             r2e = r2 + eps2
-            dd = 1.0 / (r * r2e + TINY)  # 1 / r and 1 / (r^2 + eta^2) from one division (kernels_cubic.py)
+            dd = 1.0 / (r * r2e + TINY)  # 1 / r and 1 / (r^2 + eta^2) from one division (kernels/spline.py)
             f = vb * kernel_f_inv(r, dd * r2e, h, kind, kw)
             e0 = f * d0
             e1 = f * d1

@@ -14,7 +14,7 @@ noise, so [Mor00] filters the normals: only particles with |n| > eps / h carry o
 divergence sums over those neighbours alone.
 
 What this module does beyond [Mor00], and why (measured on rings of particles, tests/
-test_droplet.py, and on the square droplet of validate_droplet.py):
+test_droplet.py, and on the square droplet of validation/droplet.py):
 
 1. **Rest volumes.** V_j = m_j / rho0, so c_i = sum_j V_j W_ij is the summed density over
    rho0. With the summed volumes m_j / rho_j the thin surface particles weigh more than
