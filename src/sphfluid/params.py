@@ -9,8 +9,14 @@ The core ones are below; each solver module declares its own with :func:`declare
 A default may depend on the solver. The declared ones are water's, for the default solver
 (dfsph) and the other pressure solvers; the thesis' muller2003 needs a small fixed step and a
 large viscosity to stay stable, and states them in its class's ``parameter_defaults``
-(inherited by subclasses); :class:`Params` is built for one solver and, when the solver
-changes, re-defaults every value nobody set (:meth:`Params.use_solver`).
+(inherited by subclasses), which the solver registry hands to :func:`declare_defaults` when it
+registers the class; :class:`Params` is built for one solver and, when the solver changes,
+re-defaults every value nobody set (:meth:`Params.use_solver`).
+
+This module is a lower layer than ``solvers/`` and never imports it: the solvers push their
+parameters (:func:`declare`), their defaults and the default solver's name
+(:func:`declare_defaults`) into it as they are imported, and ``import sphfluid`` imports them
+all (docs/architecture.md, "Layers").
 
 Units are SI. Viscosity is the *dynamic* viscosity mu (Pa s), as in Mueller et al.
 2003, eq. (14); the kinematic viscosity is nu = mu / rest_density.
@@ -70,8 +76,7 @@ class Param:
 
     def solver_defaults(self) -> list[tuple[str, Any]]:
         """(solver, default) for every solver whose default differs from the declared one."""
-        from . import solvers  # noqa: PLC0415  (import cycle: solvers import params)
-        own = {s: _defaults_of(s).get(self.name, self.default) for s in solvers.names()}
+        own = {s: _defaults_of(s).get(self.name, self.default) for s in _SOLVER_DEFAULTS}
         return [(s, value) for s, value in own.items() if value != self.default]
 
     def validate(self, value: Any, dim: int) -> Any:
@@ -202,24 +207,40 @@ def declare(*decls: Param) -> None:
         _BY_NAME[p.name] = p
 
 
+#: solver name -> its own defaults, in registration order (the solvers the tables list)
+_SOLVER_DEFAULTS: dict[str, dict[str, Any]] = {}
+_DEFAULT_SOLVER: list[str] = []
+
+
+def declare_defaults(solver: str, defaults: dict[str, Any], *, default: bool = False) -> None:
+    """Record ``solver``'s own defaults (``Solver.parameter_defaults``; may be empty) when the
+    registry registers it; ``default``: it is the solver of a scene that names none."""
+    for name in defaults:
+        if name not in _BY_NAME:
+            raise ValueError(f"solver {solver!r} sets a default for the undeclared parameter {name!r}")
+    _SOLVER_DEFAULTS[solver] = dict(defaults)
+    if default:
+        _DEFAULT_SOLVER[:] = [solver]
+
+
+def forget_defaults(solver: str) -> None:
+    """Drop what :func:`declare_defaults` recorded for ``solver`` (``solvers.unregister``)."""
+    _SOLVER_DEFAULTS.pop(solver, None)
+
+
 def _defaults_of(solver: str | None) -> dict[str, Any]:
-    """The solver class's own defaults (``Solver.parameter_defaults``); {} for None or an unknown name."""
-    from . import solvers  # noqa: PLC0415  (import cycle: solvers import params)
-    try:
-        return solvers.get(solver).parameter_defaults
-    except KeyError:
-        return {}
+    """The solver's own defaults (declared with :func:`declare_defaults`); {} for None or an unknown name."""
+    return _SOLVER_DEFAULTS.get(solver, {}) if solver is not None else {}
 
 
 def default_solver() -> str:
     """The solver a scene or a :class:`Params` gets when none is named."""
-    from . import solvers  # noqa: PLC0415  (import cycle: solvers import params)
-    return solvers.DEFAULT
+    if not _DEFAULT_SOLVER:
+        raise RuntimeError("no default solver declared: import sphfluid (its solvers declare it)")
+    return _DEFAULT_SOLVER[0]
 
 
 def _loaded() -> dict[str, Param]:
-    # every solver module declares its parameters on import; make sure they all have
-    from . import solvers  # noqa: F401,PLC0415  (import cycle: solvers import params)
     return _BY_NAME
 
 

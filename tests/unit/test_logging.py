@@ -92,9 +92,10 @@ class HalfStep(Muller2003):
 
 
 @pytest.fixture
-def half_step_solver(monkeypatch):
-    monkeypatch.setitem(solvers._REGISTRY, HalfStep.name, HalfStep)
-    return HalfStep.name
+def half_step_solver():
+    solvers.register(HalfStep)  # muller2003's defaults come with it (params.declare_defaults)
+    yield HalfStep.name
+    solvers.unregister(HalfStep.name)
 
 
 def test_time_step_clamped_and_wall_clamp_warn_once_in_both(capsys, tmp_path, half_step_solver):

@@ -230,12 +230,16 @@ def test_a_simulation_re_defaults_its_parameters_when_the_solver_changes():
     assert sim.params.gravity == (0.0, -3.0)  # set by the caller: kept
 
 
-def test_a_solver_subclass_inherits_its_parents_defaults(monkeypatch):
+def test_a_solver_subclass_inherits_its_parents_defaults():
     from sphfluid.solvers.muller2003 import Muller2003  # noqa: PLC0415
 
     class Variant(Muller2003):
         name = "test-variant"
 
-    monkeypatch.setitem(sphfluid.solvers._REGISTRY, Variant.name, Variant)
-    assert (Params(2, solver="test-variant").time_step, Params(2, solver="test-variant").viscosity) == (2e-4, 10.0)
+    sphfluid.solvers.register(Variant)  # the registry hands the inherited defaults to params
+    try:
+        assert (Params(2, solver="test-variant").time_step, Params(2, solver="test-variant").viscosity) == (2e-4, 10.0)
+    finally:
+        sphfluid.solvers.unregister(Variant.name)
+    assert Params(2, solver="test-variant").time_step == 2e-3  # unregistered: the declared default again
     assert Params(2, solver="not-a-solver").time_step == 2e-3  # unknown names get the declared (water's) defaults

@@ -20,6 +20,7 @@ names none.
 
 from __future__ import annotations
 
+from .. import params as _params
 from .base import Forcing, InstabilityDetected, Solver, StepStats
 from .dfsph import DFSPH
 from .fourtakas2019 import DeltaSPH
@@ -27,14 +28,7 @@ from .muller2003 import Muller2003
 from .pcisph import PCISPH
 from .wcsph import WCSPH
 
-_REGISTRY: dict[str, type[Solver]] = {
-    Muller2003.name: Muller2003,
-    WCSPH.name: WCSPH,
-    PCISPH.name: PCISPH,
-    DFSPH.name: DFSPH,
-    DeltaSPH.name: DeltaSPH,
-}
-
+_REGISTRY: dict[str, type[Solver]] = {}
 
 #: the solver of water scenes: scene files without ``solver``, every built-in scene, Params()
 DEFAULT = DFSPH.name
@@ -52,8 +46,20 @@ def get(name: str) -> type[Solver]:
 
 
 def register(cls: type[Solver]) -> type[Solver]:
+    """Add a solver: its name becomes a choice everywhere, its ``parameter_defaults`` go to params."""
+    _params.declare_defaults(cls.name, cls.parameter_defaults, default=cls.name == DEFAULT)
     _REGISTRY[cls.name] = cls
     return cls
 
 
-__all__ = ["DEFAULT", "Forcing", "InstabilityDetected", "Solver", "StepStats", "names", "get", "register"]
+def unregister(name: str) -> None:
+    """Take a registered solver back out (a test's or a plugin's), its defaults with it."""
+    _REGISTRY.pop(name, None)
+    _params.forget_defaults(name)
+
+
+for _cls in (Muller2003, WCSPH, PCISPH, DFSPH, DeltaSPH):
+    register(_cls)
+
+
+__all__ = ["DEFAULT", "Forcing", "InstabilityDetected", "Solver", "StepStats", "names", "get", "register", "unregister"]
