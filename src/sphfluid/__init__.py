@@ -7,14 +7,14 @@
     run = sphfluid.load_run("runs/mine")   # a run folder back in Python (frames read lazily)
 """
 
+from ._version import __version__
+from . import solvers as _solvers  # noqa: F401 - each solver declares its parameters and defaults (params.py)
 from .guard import UnstableSimulation
 from .params import ParameterError, Params, all_parameters
 from .results import load_run
 from .scenes import SceneError
 from .simulation import Simulation
 from .state import State
-
-__version__ = "0.1.0"
 
 __all__ = ["Simulation", "State", "Params", "all_parameters", "ParameterError", "SceneError", "UnstableSimulation",
            "load_run", "__version__"]

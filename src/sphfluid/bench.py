@@ -47,7 +47,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import __version__
+from ._version import __version__
 from . import scenes as _scenes
 from .guard import UnstableSimulation
 from .neighbors import BruteForceNeighbors, NeighborGrid

@@ -25,6 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .io.formats import frame_fields, speed
+from .io.render import Renderer, image_size, speed_scale, speed_scale_for
+from .params import Params
+from .results import Run
+
 FORMATS = ("jshtml", "mp4")
 
 
@@ -107,9 +112,6 @@ def animate(source, until: float | None = None, frame_rate: float | None = None,
     scene's ``[output] frame_rate``; the steps land exactly on those times). A run shows
     its frames (every k-th, so that at most ``max_frames`` remain). Playback is real time.
     """
-    from .io.render import Renderer, image_size, speed_scale_for  # noqa: PLC0415
-    from .params import Params  # noqa: PLC0415
-    from .results import Run  # noqa: PLC0415
 
     if format not in FORMATS:
         raise ValueError(f"format must be one of {', '.join(FORMATS)}, got {format!r}")
@@ -138,8 +140,6 @@ def animate(source, until: float | None = None, frame_rate: float | None = None,
 
 
 def _animate_simulation(sim, until, frame_rate, width, format, backend, max_frames):  # noqa: A002
-    from .io.formats import frame_fields, speed  # noqa: PLC0415
-    from .io.render import Renderer, image_size, speed_scale  # noqa: PLC0415
 
     until = float(sim.scene.end_time if until is None else until)
     rate = float(frame_rate or sim.scene.frame_rate)

@@ -39,6 +39,10 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from . import solvers as _solvers
+from .params import Params
+from .scenes.sampling import count_fluid
+
 #: bytes per fluid particle that each solver's own arrays hold at smoothing_ratio 2
 #: (scratch, solver fields, pair caches), per dimension; counted from the NumPy arrays of a
 #: built dam break after two steps (tests/test_preflight.py recounts them)
@@ -285,9 +289,6 @@ def estimate(scene, params=None, formats=None, end_time: float | None = None, st
     end time) and ``frame_rate`` (default: the scene's) size the disk and the step count.
     ``available``: bytes of memory to compare with (default: measured now; None: no check).
     """
-    from .params import Params  # noqa: PLC0415
-    from .scenes.sampling import count_fluid  # noqa: PLC0415
-
     solver = solver or (params.solver if params is not None else scene.solver)
     if params is None:
         params = Params(scene.dim, scene.parameters, solver)
@@ -314,9 +315,7 @@ def estimate(scene, params=None, formats=None, end_time: float | None = None, st
     frame_bytes = {f: _frame_bytes(f, n, dim, solver_fields) for f in fmts}
     rate = float(frame_rate if frame_rate is not None else scene.frame_rate)
     dt = float(params.time_step)
-    from . import solvers as _solvers  # noqa: PLC0415
-
-    adaptive = bool(getattr(_solvers.get(solver), "adaptive_step", False)) if solver in _solvers.names() else False
+    adaptive = _solvers.get(solver).adaptive_step if solver in _solvers.names() else False
     if steps is not None:
         n_steps, minimum = int(steps), False
         frames = int(steps * dt * rate) + 2  # the first frame, those due, the last step's

@@ -37,6 +37,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from . import scenes as _scenes
 from .units import units_for
 
 FORMATS = ("npz", "hdf5", "vtk", "ply")  # the order of preference
@@ -125,7 +126,7 @@ class _Hdf5Frames:
     format = "hdf5"
 
     def __init__(self, run_dir: Path, dim_hint: int | None):
-        from .io.hdf5 import FILE_NAME  # noqa: PLC0415
+        from .io.hdf5 import FILE_NAME  # noqa: PLC0415 - io.hdf5 imports h5py, an optional extra
 
         final, partial = run_dir / FILE_NAME, run_dir / f".{FILE_NAME}.partial"
         self.path = final if final.is_file() else partial  # a run still going (or killed): the partial file
@@ -166,7 +167,7 @@ class _VtkFrames:
     format = "vtk"
 
     def __init__(self, run_dir: Path, dim_hint: int | None):
-        from .io.vtk import PVD_NAME, read_pvd  # noqa: PLC0415
+        from .io.vtk import PVD_NAME, read_pvd  # noqa: PLC0415 - io.vtk imports meshio, an optional extra
 
         self.dir = run_dir / "vtk"
         pvd = self.dir / PVD_NAME
@@ -256,8 +257,8 @@ _READERS = {"npz": _NpzFrames, "hdf5": _Hdf5Frames, "vtk": _VtkFrames, "ply": _P
 
 def _present(run_dir: Path) -> list[str]:
     """The particle formats this folder holds frames of, in the order of preference."""
-    from .io.hdf5 import FILE_NAME  # noqa: PLC0415
-    from .io.vtk import PVD_NAME  # noqa: PLC0415
+    from .io.hdf5 import FILE_NAME  # noqa: PLC0415 - io.hdf5 imports h5py, an optional extra
+    from .io.vtk import PVD_NAME  # noqa: PLC0415 - io.vtk imports meshio, an optional extra
 
     found = []
     if any((run_dir / "frames").glob("frame_*.npz")):
@@ -355,8 +356,6 @@ def load_run(path: str | Path, format: str | None = None) -> Run:  # noqa: A002 
     those the folder holds, in that order. RunReadError if the folder is no run folder or the
     format asked for is not there.
     """
-    from . import scenes as _scenes  # noqa: PLC0415
-
     run_dir = Path(path)
     scene_file = run_dir / "scene.toml"
     if not run_dir.is_dir():

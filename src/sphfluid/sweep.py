@@ -84,7 +84,12 @@ from pathlib import Path
 from typing import Any
 
 from . import params as P
+from . import safenames, solvers
 from . import scenes as _scenes
+from .guard import UnstableSimulation
+from .params import Params
+from .scenes import loads
+from .simulation import Simulation
 from .io.formats import OutputError, atomic_file, ensure_dir
 
 METRICS: dict[str, tuple[str, str]] = {
@@ -182,8 +187,6 @@ def from_dict(table: dict, source: str = "<sweep>", base_dir: Path | None = None
     for k in table:
         if k not in TOP_KEYS:
             _fail(src, k, f"unknown key; allowed: {', '.join(sorted(TOP_KEYS))}")
-    from . import safenames  # noqa: PLC0415
-
     if "name" in table:  # it names the results folder (./sweep-NAME): nothing in it may lead elsewhere
         name = table["name"]
         if not isinstance(name, str):
@@ -207,8 +210,6 @@ def from_dict(table: dict, source: str = "<sweep>", base_dir: Path | None = None
     except _scenes.SceneError as exc:
         raise SweepError(src, "scene", str(exc)) from None
     dim = scene.dim
-    from . import solvers  # noqa: PLC0415
-
     def check_solver(key: str, name: Any) -> str:
         if not isinstance(name, str) or name not in solvers.names():
             _fail(src, key, f"unknown solver {name!r}; choose one of {', '.join(solvers.names())}")
@@ -388,10 +389,6 @@ def run_case(spec: dict[str, Any]) -> dict[str, Any]:
     An UnstableSimulation is a result (stable = False, metrics of the last good
     state), not an error; any other exception propagates, so Dask can retry it.
     """
-    from .guard import UnstableSimulation  # noqa: PLC0415
-    from .params import Params  # noqa: PLC0415
-    from .scenes import loads  # noqa: PLC0415
-    from .simulation import Simulation  # noqa: PLC0415
 
     t0 = time.perf_counter()
     scene = loads(spec["scene"], source=f"<{spec['id']}>")
@@ -493,8 +490,6 @@ def run_sweep(path, scheduler=None, workers: int = 2, out=None, quiet: bool = Fa
     """
     sweep = path if isinstance(path, Sweep) else load(path)
     if out is None:
-        from . import safenames  # noqa: PLC0415
-
         out = Path.cwd() / f"sweep-{safenames.slug(sweep.name, fallback='sweep')}"
         if not safenames.inside(out, Path.cwd()):
             raise SweepError(sweep.source, "name", f"{sweep.name!r} would put the results outside {Path.cwd()}")

@@ -16,7 +16,7 @@ PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 def test_version_is_written_once_and_printed(capsys):
     project = PYPROJECT["project"]
     assert "version" not in project and "version" in project["dynamic"]
-    assert PYPROJECT["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "sphfluid.__version__"}
+    assert PYPROJECT["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "sphfluid._version.__version__"}
     assert re.fullmatch(r"\d+\.\d+\.\d+([ab]|rc)?\d*", sphfluid.__version__)
     assert main(["--version"]) == 0
     assert capsys.readouterr().out.strip() == f"sphfluid {sphfluid.__version__}"

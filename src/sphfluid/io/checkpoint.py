@@ -51,6 +51,14 @@ from typing import Any
 
 import numpy as np
 
+from .. import parallel
+from .. import scenes as _scenes
+from .._version import __version__
+from ..params import ParameterError, Params
+from ..simulation import Simulation
+from ..solvers import names as solver_names
+from ..solvers.base import Forcing, StepStats
+from ..state import CORE_FIELDS, State
 from . import formats as _formats
 
 CHECKPOINT_FILE = "checkpoint.npz"
@@ -132,13 +140,11 @@ def _plain(obj: Any) -> Any:
 def capture(sim, run: dict[str, Any] | None = None) -> Checkpoint:
     """The simulation's complete stepping state now (arrays are referenced, not copied:
     write the checkpoint before the next step)."""
-    from .. import __version__  # noqa: PLC0415 - the package imports io lazily
-    from .. import parallel  # noqa: PLC0415
+
 
     state = sim.state
     fields = dict(state.fields())
-    carried = getattr(sim.solver, "carried_state", None)
-    solver_state = {k: np.asarray(v) for k, v in (carried() if carried else {}).items() if v is not None}
+    solver_state = {k: np.asarray(v) for k, v in sim.solver.carried_state().items() if v is not None}
     legacy = np.random.get_state()
     meta = {
         "format": FORMAT,
@@ -296,12 +302,6 @@ def restore(ck: Checkpoint):
     Particle order, masses, the solver's own fields, time and step are the captured ones;
     the neighbour grid is rebuilt from the positions, as every step does anyway.
     """
-    from .. import scenes as _scenes  # noqa: PLC0415
-    from ..params import ParameterError, Params  # noqa: PLC0415
-    from ..simulation import Simulation  # noqa: PLC0415
-    from ..solvers import names as solver_names  # noqa: PLC0415
-    from ..solvers.base import Forcing, StepStats  # noqa: PLC0415
-    from ..state import CORE_FIELDS, State  # noqa: PLC0415
 
     where = ck.path or "<checkpoint>"
     meta = ck.meta
@@ -334,11 +334,7 @@ def restore(ck: Checkpoint):
     if replaced:  # prepare() made them anew: another shape than the solver expects now
         raise CheckpointError(where, f"the {ck.solver} solver does not accept the saved field(s) {', '.join(replaced)}")
     if ck.solver_state:
-        take = getattr(sim.solver, "restore_carried_state", None)
-        if take is None:
-            raise CheckpointError(where, f"the {ck.solver} solver cannot take back its saved state "
-                                         f"({', '.join(ck.solver_state)})")
-        take({k: np.array(v) for k, v in ck.solver_state.items()})
+        sim.solver.restore_carried_state({k: np.array(v) for k, v in ck.solver_state.items()})
     sim.grid.update(state.x)  # consistent with the state for readers (each step rebuilds it)
     f = meta.get("forcing") or {}
     sim.forcing = Forcing(center=tuple(f.get("center", (0.0, 0.0, 0.0))), sign=int(f.get("sign", 0)))

@@ -24,6 +24,7 @@ import os
 import numpy as np
 
 from ..colormaps import lut
+from .formats import frame_fields, speed
 
 BACKGROUND = np.array([0.07, 0.075, 0.09])  # outside the domain / 3D backdrop
 DOMAIN_FILL = np.array([0.11, 0.12, 0.145])  # the 2D tank's interior
@@ -405,8 +406,6 @@ class Renderer:
 
 def render_sim(sim, width: int = 960, backend: str = "auto") -> np.ndarray:
     """One picture of the simulation's current state (a convenience for scripts and tests)."""
-    from .formats import frame_fields, speed  # noqa: PLC0415
-
     size = image_size(sim.dim, sim.scene.domain_lower, sim.scene.domain_upper, width)
     r = Renderer(sim.dim, sim.scene.domain_lower, sim.scene.domain_upper, size, 0.5 * sim.params.particle_spacing,
                  geometry=sim.geometry, backend=backend)

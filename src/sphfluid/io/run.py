@@ -52,12 +52,15 @@ from typing import Any, Protocol
 import numpy as np
 
 from .. import safenames as _safenames
+from .. import parallel
+from .._version import __version__
 from ..guard import UnstableSimulation
 from ..logs import RUN_LOG_FILE, get_logger, run_log
 from ..units import diagnostic_units
 from . import checkpoint as _checkpoint
 from . import formats as _formats
 from . import sensors as _sensors
+from .render import speed_scale
 
 SCENE_FILE = "scene.toml"
 SUMMARY_FILE = "summary.json"
@@ -521,7 +524,7 @@ def _summary_status(folder: RunFolder) -> str | None:
 def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, resolved_end: float | None = None,
              resumed_from: _checkpoint.Checkpoint | None = None) -> RunResult:
     """The run loop shared by a new run and a resumed one."""
-    from .. import __version__  # noqa: PLC0415 - the package imports io lazily
+
 
     schedule = FrameSchedule(plan.frame_rate, plan.schedule_start)
     schedule.next_k = plan.schedule_next_k
@@ -612,8 +615,6 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
             if saved.get("sphfluid_version") != __version__:
                 log.warning("the checkpoint was written by sphfluid %s, this is %s: the continuation may differ "
                             "from an uninterrupted run", saved.get("sphfluid_version"), __version__)
-            from .. import parallel  # noqa: PLC0415
-
             if saved.get("threads") != parallel.threads():
                 log.info("the checkpoint was written with %s threads, this process uses %d (results do not "
                          "depend on it)", saved.get("threads"), parallel.threads())
@@ -623,8 +624,6 @@ def _execute(sim, folder: RunFolder, plan: RunPlan, progress: Progress | None, r
         try:
             with _InterruptFlag() as interrupt:
                 if plan.speed_scale is None:  # a new run (or a checkpoint from before it was kept)
-                    from .render import speed_scale  # noqa: PLC0415
-
                     plan.speed_scale = speed_scale(sim)
                 # the rendered outputs colour by this scale, the same after a resume (io/render.py)
                 sim.video_speed_scale = plan.speed_scale

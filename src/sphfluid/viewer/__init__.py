@@ -18,8 +18,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import sys
 from pathlib import Path
 from typing import Sequence
+
+from ..params import ParameterError
+from ..scenes import SceneError
 
 REQUIRED_MODULES = ("imgui_bundle", "moderngl", "imageio_ffmpeg", "PIL")
 INSTALL_HINT = "install the viewer extra: pip install 'sphfluid[viewer]'"
@@ -146,11 +150,6 @@ def run_from_args(args: argparse.Namespace) -> int:
 
     Exit codes as the CLI's: 0 ok, 2 bad input (unknown scene or parameter) or viewer not installed.
     """
-    import sys  # noqa: PLC0415
-
-    from ..params import ParameterError  # noqa: PLC0415
-    from ..scenes import SceneError  # noqa: PLC0415
-
     missing = missing_modules()  # the missing extra first: a display would not help without it
     if missing:
         print(f"sphfluid: error: view: the viewer needs {', '.join(missing)}; {INSTALL_HINT}", file=sys.stderr)
