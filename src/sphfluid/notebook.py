@@ -61,8 +61,8 @@ class Animation:
 
 
 def _jshtml(frames, fps: float) -> str:
-    import matplotlib.pyplot as plt  # noqa: PLC0415
-    from matplotlib import animation  # noqa: PLC0415
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - matplotlib: optional, only the gif/html path
+    from matplotlib import animation  # noqa: PLC0415 - matplotlib: optional
 
     h, w = frames[0].shape[:2]
     dpi = 100
@@ -83,7 +83,7 @@ def _jshtml(frames, fps: float) -> str:
 
 
 def _video_tag(frames, fps: float) -> str:
-    import imageio_ffmpeg  # noqa: PLC0415
+    import imageio_ffmpeg  # noqa: PLC0415 - imageio-ffmpeg: the video extra
 
     h, w = frames[0].shape[:2]
     fd, name = tempfile.mkstemp(suffix=".mp4")

@@ -130,7 +130,7 @@ class _Hdf5Frames:
 
         final, partial = run_dir / FILE_NAME, run_dir / f".{FILE_NAME}.partial"
         self.path = final if final.is_file() else partial  # a run still going (or killed): the partial file
-        import h5py  # noqa: PLC0415
+        import h5py  # noqa: PLC0415 - h5py: the hdf5 extra
 
         self._h5 = h5py
         with self._open() as f:
@@ -181,7 +181,7 @@ class _VtkFrames:
         return len(self.entries)
 
     def read(self, k: int) -> Frame:
-        import meshio  # noqa: PLC0415
+        import meshio  # noqa: PLC0415 - meshio: the vtk extra
 
         time, name = self.entries[k]
         path = self.dir / name
@@ -211,7 +211,7 @@ class _PlyFrames:
         return len(self.files)
 
     def read(self, k: int) -> Frame:
-        from plyfile import PlyData  # noqa: PLC0415
+        from plyfile import PlyData  # noqa: PLC0415 - plyfile: the ply extra
 
         path = self.files[k]
         try:

@@ -83,6 +83,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import params as P
 from . import safenames, solvers
 from . import scenes as _scenes
@@ -374,8 +376,7 @@ def from_dict(table: dict, source: str = "<sweep>", base_dir: Path | None = None
 
 def mean_spacing(x) -> float:
     """Mean distance from each particle to its nearest neighbour."""
-    import numpy as np  # noqa: PLC0415
-    from scipy.spatial import cKDTree  # noqa: PLC0415
+    from scipy.spatial import cKDTree  # noqa: PLC0415 - scipy: heavy, only this metric
 
     if x.shape[0] < 2:
         return math.nan
@@ -464,7 +465,7 @@ def _save_case(out: Path, result: dict) -> None:
 
 def _connect(scheduler, workers: int):
     """(client, cluster we own or None) for an address, a Cluster, a Client, or None (LocalCluster)."""
-    from distributed import Client, LocalCluster  # noqa: PLC0415
+    from distributed import Client, LocalCluster  # noqa: PLC0415 - dask: the sweep extra
 
     if scheduler is None:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
@@ -511,7 +512,7 @@ def run_sweep(path, scheduler=None, workers: int = 2, out=None, quiet: bool = Fa
 
     failed: dict[str, str] = {}
     if todo:
-        from distributed import KilledWorker, as_completed  # noqa: PLC0415
+        from distributed import KilledWorker, as_completed  # noqa: PLC0415 - dask: the sweep extra
 
         client, cluster = _connect(scheduler, workers)
         try:
@@ -570,7 +571,7 @@ def _json_default(obj):
 
 def _is_client(obj) -> bool:
     try:
-        from distributed import Client  # noqa: PLC0415
+        from distributed import Client  # noqa: PLC0415 - dask: the sweep extra
     except ImportError:  # pragma: no cover
         return False
     return isinstance(obj, Client)
@@ -591,7 +592,7 @@ def _fmt(v) -> str:
 
 
 def _table(sweep: Sweep, specs, done, failed):
-    import pandas as pd  # noqa: PLC0415
+    import pandas as pd  # noqa: PLC0415 - pandas: optional, only the table
 
     rows = []
     for s in specs:
@@ -631,12 +632,11 @@ def _write_table(table, out: Path) -> None:
 def plot_metrics(table, sweep: Sweep, path: Path) -> Path:
     """One figure: a row per metric, a column per swept parameter; lines join cases that
     share the other swept values; unstable cases are marked with a cross."""
-    import matplotlib  # noqa: PLC0415
+    import matplotlib  # noqa: PLC0415 - matplotlib: optional, only the plot
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
-    import numpy as np  # noqa: PLC0415
-    from matplotlib import ticker  # noqa: PLC0415
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - matplotlib: optional
+    from matplotlib import ticker  # noqa: PLC0415 - matplotlib: optional
 
     params = [p for p in sweep.swept if table[p].nunique() > 1] or list(sweep.swept)
     metrics = list(sweep.metrics)

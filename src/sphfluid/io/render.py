@@ -309,7 +309,7 @@ class Renderer:
 
     # --- GL ---------------------------------------------------------------------------
     def _setup_gl(self, ctx) -> None:
-        import moderngl  # noqa: PLC0415
+        import moderngl  # noqa: PLC0415 - moderngl: the render extra
 
         prog = ctx.program(vertex_shader=_VERTEX, fragment_shader=_FRAGMENT)
         cmap = ctx.texture((256, 1), 3, (COLORMAP * 255).astype("u1").tobytes())
@@ -324,7 +324,7 @@ class Renderer:
         prog["radius_px"].value = float(self.radius * (self.view.focal if self.dim == 3 else self.view.scale))
 
     def _render_gl(self, x: np.ndarray, value: np.ndarray) -> np.ndarray:
-        import moderngl  # noqa: PLC0415
+        import moderngl  # noqa: PLC0415 - moderngl: the render extra
 
         g = self._gl
         ctx = g["ctx"]

@@ -108,7 +108,7 @@ class Mp4Writer(_VideoWriter):
     width = 960
 
     def _encode(self, tmp: Path, files) -> None:
-        import imageio_ffmpeg  # noqa: PLC0415
+        import imageio_ffmpeg  # noqa: PLC0415 - imageio-ffmpeg: the video extra
 
         h, w = self.renderer.size[1], self.renderer.size[0]
         gen = imageio_ffmpeg.write_frames(str(tmp), (w, h), fps=self.fps, codec="libx264",
@@ -128,7 +128,7 @@ class GifWriter(_VideoWriter):
     max_fps = 50.0
 
     def _encode(self, tmp: Path, files) -> None:
-        from PIL import Image  # noqa: PLC0415
+        from PIL import Image  # noqa: PLC0415 - Pillow: the gif extra
 
         duration = int(round(1000.0 / self.fps))  # ms per frame
         frames = (Image.fromarray(img).quantize(colors=255, method=Image.Quantize.MEDIANCUT)

@@ -18,6 +18,8 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
+import socket
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -61,9 +63,6 @@ def display_problem(environ=None, platform: str | None = None) -> str | None:
     (``:N``) also needs its server's socket to accept a connection. macOS and Windows always
     have one.
     """
-    import os  # noqa: PLC0415
-    import sys  # noqa: PLC0415
-
     environ = os.environ if environ is None else environ
     platform = sys.platform if platform is None else platform
     if platform in ("win32", "darwin"):
@@ -80,8 +79,6 @@ def display_problem(environ=None, platform: str | None = None) -> str | None:
 
 def _x_server_answers(display: str) -> bool:
     """True if the X server of a local display ``:N[.S]`` accepts a connection on its socket."""
-    import socket  # noqa: PLC0415
-
     number = display[1:].split(".")[0]
     if not number.isdigit():
         return True  # not a form we know how to probe: let GLFW decide
@@ -178,8 +175,6 @@ def run_from_args(args: argparse.Namespace) -> int:
 
 def window_error_hint(exc: BaseException) -> str:
     """A one-line reason for a window that would not open."""
-    import os  # noqa: PLC0415
-
     text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     display = os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
     where = f"DISPLAY={display}" if display else "no DISPLAY set"
