@@ -45,6 +45,9 @@ from typing import Callable, Iterator, Protocol
 
 import numpy as np
 
+from .. import vocabulary as _vocabulary
+from ..units import units_for
+
 
 class FrameWriter(Protocol):
     def write(self, index: int, sim) -> None: ...
@@ -151,8 +154,6 @@ def scene_toml(sim) -> str:
 
 def frame_units(sim, names) -> str:
     """The units of a frame's fields as JSON text (``{"x": "m", "mass": "kg/m (per metre of depth)", ...}``)."""
-    from ..units import units_for  # noqa: PLC0415
-
     return json.dumps(units_for(names, sim.dim))
 
 
@@ -208,7 +209,10 @@ def names() -> list[str]:
 
 
 def register(name: str, factory: Callable[[Path, object], FrameWriter]) -> None:
+    """Add a frame format; scene files may name it from now on (sphfluid/vocabulary.py)."""
     _REGISTRY[name] = factory
+    _vocabulary.declare_output_format(name)
+
 
 
 def requirements(name: str) -> tuple[str, ...]:

@@ -62,9 +62,9 @@ import numpy as np
 import tomli_w
 
 from .. import params as P
-from .. import probes as _probes
 from .. import safenames as _safenames
 from .. import solvers
+from .. import vocabulary as _vocabulary
 from ..boundary.geometry import Geometry
 
 TOP_KEYS = {"name", "description", "dimension", "solver", "end_time", "domain", "fluid", "obstacle", "parameters",
@@ -131,10 +131,9 @@ OPTIONAL_KEYS = {"fluid": ("velocity",), "obstacle": ()}
 DOMAIN_KEYS = ("lower", "upper")
 FLUID_SHAPES = SHAPES["fluid"]
 OBSTACLE_SHAPES = SHAPES["obstacle"]
-KNOWN_FORMATS = ("npz",)
 PROBE_KEYS = {"name", "point", "quantity", "rate", "every"}
 GAUGE_KEYS = {"name", "start", "end", "rate", "every"}
-PROBE_QUANTITIES = _probes.QUANTITIES  # what a probe may measure (units: sphfluid/probes.py UNITS)
+PROBE_QUANTITIES = _vocabulary.PROBE_QUANTITIES  # what a probe may measure (units: vocabulary.PROBE_UNITS)
 
 
 class SceneError(ValueError):
@@ -148,12 +147,8 @@ class SceneError(ValueError):
 
 
 def output_formats() -> tuple[str, ...]:
-    """Formats a scene's [output] may name; io/ registers more at import."""
-    try:
-        from ..io import formats as _formats  # noqa: PLC0415 - optional layer above
-        return tuple(_formats.names())
-    except ImportError:
-        return KNOWN_FORMATS
+    """Formats a scene's [output] may name: io/formats.py's, declared in sphfluid/vocabulary.py."""
+    return _vocabulary.output_formats()
 
 
 @dataclass
