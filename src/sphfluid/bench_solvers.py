@@ -99,7 +99,7 @@ def benchmark(solver: str = "dfsph", span: float = 1.0, spacing: float = 0.025, 
             progress(sim, st)
     wall = time.perf_counter() - t0
     simulated = sim.time - start_time
-    nb = getattr(getattr(sim.solver, "boundary", None), "n", 0)
+    nb = sim.solver.boundary_count
     return BenchResult(solver, sim.state.n, nb, simulated, wall, steps, simulated / max(steps, 1),
                        its / max(steps, 1), emax_avg, emax, warm, parallel.threads())
 

@@ -103,24 +103,22 @@ class StepMonitor:
         if speed > self.max_speed and math.isfinite(speed):
             self.max_speed = speed
         solver = sim.solver
-        premise = getattr(solver, "premise_speed", None)
-        if premise is not None and "premise_speed" not in self.warned:
-            limit = premise(sim.params)
+        if "premise_speed" not in self.warned:
+            limit = solver.premise_speed(sim.params)
             if limit is not None and speed > limit:
                 self.warned.add("premise_speed")
-                name = getattr(solver, "premise_parameter", "expected_max_speed")
+                name = solver.premise_parameter
                 pid, s = _fastest(sim)
                 self.premise_advice = PREMISE_ADVICE * self.max_speed
                 log.warning("the flow's largest speed, %.3g m/s (particle id %d), passed %s = %g m/s at t = %.4g s: "
                             "the %s solver's sound speed is chosen for that speed, so the fluid compresses more "
                             "than planned; set %s = %.3g (%.1f times the largest speed so far)",
                             s, pid, name, limit, sim.time, solver.name, name, self.premise_advice, PREMISE_ADVICE)
-        variation = getattr(solver, "premise_density_variation", None)
-        if variation is not None and "density" not in self.warned:
-            eta = variation(sim.params)
+        if "density" not in self.warned:
+            eta = solver.premise_density_variation(sim.params)
             if eta is not None and stats.density_error_max > DENSITY_MARGIN * eta:
                 self.warned.add("density")
-                speed_name = getattr(solver, "premise_parameter", "expected_max_speed")
+                speed_name = solver.premise_parameter
                 log.warning("a particle is compressed by %.3g %% at t = %.4g s, %.1f times density_variation = %g "
                             "that the %s solver plans for: raise %s (the sound speed) or lower the flow's speed",
                             100.0 * stats.density_error_max, sim.time, stats.density_error_max / eta, eta,
@@ -129,7 +127,7 @@ class StepMonitor:
     def report(self, sim) -> None:
         """At a run's end: if the flow outgrew the premise speed the warning advised, say so once more."""
         if self.premise_advice is not None and self.max_speed * PREMISE_ADVICE > self.premise_advice * (1 + 1e-9):
-            name = getattr(sim.solver, "premise_parameter", "expected_max_speed")
+            name = sim.solver.premise_parameter
             log.warning("the flow's largest speed grew to %.3g m/s after the warning: set %s = %.3g "
                         "(%.1f times the run's largest speed)", self.max_speed, name,
                         PREMISE_ADVICE * self.max_speed, PREMISE_ADVICE)

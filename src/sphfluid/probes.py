@@ -65,11 +65,11 @@ import numpy as np
 from .kernels import KernelCoefficients
 from .neighbors import NeighborGrid
 from .physics.kernels_cubic import kernel_w
+# quantity -> unit ("velocity" is a vector, the rest are scalars): declared where scenes/ can read them
+from .vocabulary import PROBE_QUANTITIES as QUANTITIES
+from .vocabulary import PROBE_UNITS as UNITS
+from .vocabulary import VECTOR_QUANTITIES
 
-#: quantity -> unit; "velocity" is a vector (dim components), the rest are scalars
-UNITS = {"pressure": "Pa", "velocity": "m/s", "speed": "m/s", "density": "kg/m^3"}
-VECTOR_QUANTITIES = ("velocity",)
-QUANTITIES = tuple(UNITS)
 LEVEL_UNIT = "m"
 
 #: a point is in the fluid where the fluid's kernel sum c(x) = sum_j V_j W reaches this (module doc)
@@ -98,10 +98,9 @@ class ProbeKernel:
 
 
 def probe_kernel(sim) -> ProbeKernel:
-    """The solver's own kernel: ParticleSolver.kernel for the pressure solvers, poly6 for muller2003."""
-    kern = getattr(sim.solver, "kernel", None)
-    if callable(kern):
-        k = kern(sim.params)
+    """The solver's own kernel (Solver.interpolation_kernel): the pressure solvers' spline, else poly6 (muller2003)."""
+    k = sim.solver.interpolation_kernel(sim.params)
+    if k is not None:
         return ProbeKernel(int(k.kind), float(k.h), float(k.w_norm))
     h = float(sim.params.support_radius)
     return ProbeKernel(POLY6, h, KernelCoefficients.for_dim(sim.dim, h).poly6)
@@ -194,7 +193,7 @@ def _with_periodic_images(sim, x: np.ndarray, h: float) -> tuple[np.ndarray, np.
     """Periodic axes (``ParticleSolver.set_periodic``, physics/periodic_neighbors.py): the positions plus
     a copy, shifted by one period, of every particle within h of a periodic face (corners included, one
     axis after the other), and the index of the particle each copies; (x, None) without periodic axes."""
-    axes = getattr(sim.solver, "periodic_axes", ())
+    axes = sim.solver.periodic_axes
     if not axes:
         return x, None
     lo, hi = np.asarray(sim.geometry.lower, float), np.asarray(sim.geometry.upper, float)
@@ -219,7 +218,7 @@ def _cache(sim) -> _Cache:
         c = _caches[sim] = _Cache()
     kern = probe_kernel(sim)
     s = sim.state
-    axes = tuple(getattr(sim.solver, "periodic_axes", ()))
+    axes = tuple(sim.solver.periodic_axes)
     key = (id(s), id(s.x), s.x.ctypes.data, s.n, s.step, s.time, kern, axes)
     if c.key != key:
         c.kern = kern

@@ -29,6 +29,8 @@ from .logs import get_logger
 from .monitor import StepMonitor
 from .neighbors import NeighborGrid
 from .params import Params
+from .physics.periodic_neighbors import PeriodicNeighborGrid
+from .physics.shifting import ShiftStats, shift_pass
 from .scenes.sampling import sample_fluid_report
 from .solvers.base import Forcing, InstabilityDetected, StepStats
 from .state import State
@@ -158,9 +160,7 @@ class Simulation:
                    f"Likely cause: {advice}. The last good state is kept.")
             raise UnstableSimulation(msg, self.state.time, self.state.step) from None
         if dt < dt_free:
-            keep = getattr(self.solver, "shortened_step", None)
-            if keep is not None:
-                keep(dt, dt_free)
+            self.solver.shortened_step(dt, dt_free)
         self.state.time = float(until) if land else self.state.time + dt
         self.state.step += 1
         self.last_stats = stats
@@ -238,6 +238,63 @@ class Simulation:
     def water_level(self, lines) -> np.ndarray:
         """Water level (m) along each segment of ``lines`` ((n, 2, dim): start, end), from its start."""
         return _probes.water_level(self, lines)
+
+def make_periodic(sim: Simulation, axes) -> None:
+    """Make axes of a Simulation periodic: its solver (no walls there) and its neighbour grid
+    (physics/periodic_neighbors.py ghosts).
+
+    The solver must support it (``Solver.supports_periodic``: the boundary-particle solvers);
+    the state's densities are recomputed with the new neighbours.
+    """
+    if not sim.solver.supports_periodic:
+        raise ValueError(f"solver {sim.solver_name!r} has no periodic boundaries")
+    sim.solver.set_periodic(axes)
+    sim.solver.prepare(sim.state, sim.params)
+    sim.grid = PeriodicNeighborGrid(sim.geometry.lower, sim.geometry.upper, sim.params.support_radius, axes)
+    sim.grid.update(sim.state.x)
+    sim.solver.compute_density(sim.state, sim.grid, sim.params)
+
+
+def shift_particles(sim: Simulation, dt: float | None = None, *, iterations: int = 1, refresh_neighbors: bool = True,
+                    **options) -> ShiftStats:
+    """Particle shifting (physics/shifting.py) on a Simulation after a step, ``iterations``
+    passes; ``options`` go to :func:`~sphfluid.physics.shifting.shift_pass`.
+
+    ``dt``: the step just taken (default: the last step's, ``sim.last_stats.dt``). The neighbour
+    table is rebuilt for the new positions before each pass (the step built it for the positions
+    before its advection; ``refresh_neighbors=False`` reuses it for the first pass). The solver
+    must be a boundary-particle solver (wcsph, pcisph, dfsph, deltasph): its kernel, periodic
+    axes and wall sums are used. The next step recomputes densities, so ``state.rho`` is left as
+    the step wrote it.
+    """
+    solver, state, params = sim.solver, sim.state, sim.params
+    kern = solver.interpolation_kernel(params)
+    if kern is None:
+        raise ValueError(f"solver {sim.solver_name!r}: shifting needs a boundary-particle solver (wcsph, pcisph, dfsph)")
+    if dt is None:
+        if sim.last_stats is None:
+            raise ValueError("shift_particles: no step taken yet; pass dt")
+        dt = sim.last_stats.dt
+    period = np.zeros(3)
+    for d in solver.periodic_axes:
+        period[d] = float(sim.geometry.upper[d] - sim.geometry.lower[d])
+    gb = solver.boundary_gradient(state)
+    if gb is not None and (gb.shape[0] != state.n or not np.any(gb)):
+        gb = None
+    total = ShiftStats(0.0, 0.0, 0, 0.0)
+    for it in range(max(1, int(iterations))):
+        if refresh_neighbors or it > 0:
+            sim.grid.update(state.x)
+        st = shift_pass(state.x, state.v, state.mass, sim.grid.nbr, sim.grid.nbr_count, period,
+                        sim.geometry.lower, kern, params.rest_density, params.particle_spacing, dt,
+                        boundary_gradient=gb, **options)
+        total.max_shift = max(total.max_shift, st.max_shift)
+        total.mean_shift += st.mean_shift
+        total.capped += st.capped
+        if it == 0:
+            total.max_gradient = st.max_gradient
+    return total
+
 
 def landing_step(time: float, dt: float, max_dt: float | None = None, until: float | None = None,
                  even: bool = True) -> tuple[float, bool]:

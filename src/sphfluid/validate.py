@@ -430,7 +430,7 @@ def poiseuille_series(y, t, L, F, nu, terms=200):
 def case_poiseuille(solver="dfsph", out=Path("."), resolution=40, **kw) -> CaseResult:
     """Channel of width L = 0.1 m, nu = 0.01 m^2/s, F = 8e-3 m/s^2: u_max = 1 mm/s, Re = 0.01,
     L^2 / nu = 1 s (Morris et al.'s case scaled up 100x in length; Re and the time scale kept)."""
-    from .physics.periodic_neighbors import make_periodic  # noqa: PLC0415
+    from .simulation import make_periodic  # noqa: PLC0415
 
     res = CaseResult("poiseuille")
     L = 0.1

@@ -196,8 +196,7 @@ def case_taylor_green(solver="dfsph", out=Path("."), resolution=50, t_end=2.0, s
     ``perturbation`` (of the start lattice, in spacings) and ``relax_steps`` switch the case's
     ingredients off for the comparisons of the module doc; ``kw`` overrides scene parameters.
     """
-    from .physics.periodic_neighbors import make_periodic
-    from .physics.shifting import shift_particles
+    from .simulation import make_periodic, shift_particles
 
     res = CaseResult("taylor-green")
     t0 = time.perf_counter()

@@ -16,7 +16,7 @@ import pytest
 
 import sphfluid
 from sphfluid import parallel
-from sphfluid.physics.periodic_neighbors import make_periodic
+from sphfluid.simulation import make_periodic
 from sphfluid.scenes import from_dict
 from sphfluid.solvers.base import Forcing
 from sphfluid.solvers.fourtakas2019 import TAIT_GAMMA, _adami_range, hydrostatic_density

@@ -16,7 +16,8 @@ import pytest
 from sphfluid import validate as V
 from sphfluid.physics.kernels_cubic import CUBIC, SplineKernel
 from sphfluid.physics.periodic_neighbors import PeriodicNeighborGrid
-from sphfluid.physics.shifting import MAX_SHIFT, shift_particles, shift_pass
+from sphfluid.physics.shifting import MAX_SHIFT, shift_pass
+from sphfluid.simulation import shift_particles
 from sphfluid.validate_taylor_green import (
     case_taylor_green,
     field_max_speed,

@@ -59,7 +59,7 @@ def test_wcsph_faster_than_expected_max_speed_says_so_once(caplog):
 
 
 def test_the_premise_lookup_is_generic(caplog):
-    """Any solver with premise_speed / premise_density_variation is watched (no base-class method)."""
+    """Any solver with premise_speed / premise_density_variation is watched (overriding the base class's None)."""
 
     class Strict(WCSPH):
         name = "strict-test"

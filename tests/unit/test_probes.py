@@ -98,7 +98,7 @@ def test_grid_search_matches_an_all_pairs_sum():
 def test_periodic_axis_sees_the_images():
     """A box full of fluid, periodic in x: a point on the periodic face has a full support (c = 1,
     a lattice site's symmetry), and a field periodic in x reads the same on both faces."""
-    from sphfluid.physics.periodic_neighbors import make_periodic
+    from sphfluid.simulation import make_periodic
 
     sim = _box_sim(2, "dfsph", fill=0.2)
     wall = [[0.0, 0.1]]

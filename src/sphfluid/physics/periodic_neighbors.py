@@ -9,7 +9,7 @@ particle indices only, so the solvers' passes need just the minimum-image displa
 (``ParticleSolver.set_periodic``, physics/sph_passes.py ``wrap``).
 
 Same interface as NeighborGrid (``update``, ``sort``, ``order``, ``nbr``, ``nbr_count``,
-``h``), so ``Simulation.grid`` can be replaced by one. The period must exceed 2 h, so that
+``h``), so ``Simulation.grid`` can be replaced by one (``sphfluid.simulation.make_periodic``). The period must exceed 2 h, so that
 no particle meets another one twice.
 """
 
@@ -77,19 +77,3 @@ class PeriodicNeighborGrid:
 
     def as_sets(self) -> list[set[int]]:
         return [set(self.neighbors_of(i).tolist()) for i in range(self.nbr_count.shape[0])]
-
-
-def make_periodic(sim, axes) -> None:
-    """Make axes of a Simulation periodic: its solver (no walls there) and its neighbour grid.
-
-    The solver must be a boundary-particle solver (``set_periodic``); the state's densities
-    are recomputed with the new neighbours.
-    """
-    if not hasattr(sim.solver, "set_periodic"):
-        raise ValueError(f"solver {sim.solver_name!r} has no periodic boundaries")
-    sim.solver.set_periodic(axes)
-    sim.solver.prepare(sim.state, sim.params)
-    sim.grid = PeriodicNeighborGrid(sim.geometry.lower, sim.geometry.upper, sim.params.support_radius, axes)
-    sim.grid.update(sim.state.x)
-    if hasattr(sim.solver, "compute_density"):
-        sim.solver.compute_density(sim.state, sim.grid, sim.params)

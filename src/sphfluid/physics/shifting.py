@@ -33,7 +33,7 @@ The coefficient D_i (a length squared; one of two choices):
   ``shift_particles(..., iterations=k)`` repeats the pass k times after a step.
 
 The boundary term uses the solver's per-particle sum over Akinci boundary particles
-(``solver.gb``, from the step's density pass), so particles next to walls are not pulled
+(``boundary_gradient``: ``Solver.boundary_gradient``, from the step's density pass), so particles next to walls are not pulled
 into them (a tank filled at rest: largest shift 0.01 dx per pass with it, 0.07 dx without). Free surfaces are not treated (the tangential shift of Lind et
 al. is not implemented): there grad C does not vanish and the pass would spread the surface.
 Meant for periodic and confined flows.
@@ -41,9 +41,11 @@ Meant for periodic and confined flows.
 A shift is capped at ``max_shift`` particle spacings (the pass counts how often). On a
 perfect lattice grad C = 0 and the pass does nothing; with one D for all particles the pairs
 cancel and the centre of mass stays where it is. Minimum-image displacements on the solver's
-periodic axes (``solver.period``), and shifted particles are wrapped back into the box there.
+periodic axes (``period``), and shifted particles are wrapped back into the box there.
 
-Use: ``stats = shift_particles(sim)`` after every ``sim.step()``.
+This module takes arrays; ``sphfluid.simulation.shift_particles(sim)`` runs the pass on a
+Simulation (its solver's kernel, periods and wall sums): ``stats = shift_particles(sim)``
+after every ``sim.step()``.
 """
 
 from __future__ import annotations
@@ -215,40 +217,3 @@ def shift_pass(x, v, mass, nbr, nbr_count, period, lower, kern, rest_density, sp
     total = sum(p[0] for p in parts)
     return ShiftStats(max_shift=max(p[1] for p in parts) / spacing, mean_shift=total / max(n, 1) / spacing,
                       capped=int(sum(p[2] for p in parts)), max_gradient=max(p[3] for p in parts) * kern.h)
-
-
-def shift_particles(sim, dt: float | None = None, *, iterations: int = 1, refresh_neighbors: bool = True,
-                    **options) -> ShiftStats:
-    """Shift the particles of a Simulation after a step, ``iterations`` passes (module doc);
-    ``options`` go to :func:`shift_pass`.
-
-    ``dt``: the step just taken (default: the last step's, ``sim.last_stats.dt``). The neighbour
-    table is rebuilt for the new positions before each pass (the step built it for the positions
-    before its advection; ``refresh_neighbors=False`` reuses it for the first pass). The solver
-    must be a boundary-particle solver (wcsph, pcisph, dfsph): its kernel, periods and wall sums
-    are used. The next step recomputes densities, so ``state.rho`` is left as the step wrote it.
-    """
-    solver = sim.solver
-    if not hasattr(solver, "period") or not hasattr(solver, "kernel"):
-        raise ValueError(f"solver {sim.solver_name!r}: shifting needs a boundary-particle solver (wcsph, pcisph, dfsph)")
-    if dt is None:
-        if sim.last_stats is None:
-            raise ValueError("shift_particles: no step taken yet; pass dt")
-        dt = sim.last_stats.dt
-    state, params = sim.state, sim.params
-    gb = getattr(solver, "gb", None)
-    if gb is not None and (gb.shape[0] != state.n or not np.any(gb)):
-        gb = None
-    total = ShiftStats(0.0, 0.0, 0, 0.0)
-    for it in range(max(1, int(iterations))):
-        if refresh_neighbors or it > 0:
-            sim.grid.update(state.x)
-        st = shift_pass(state.x, state.v, state.mass, sim.grid.nbr, sim.grid.nbr_count, solver.period,
-                        sim.geometry.lower, solver.kernel(params), params.rest_density, params.particle_spacing, dt,
-                        boundary_gradient=gb, **options)
-        total.max_shift = max(total.max_shift, st.max_shift)
-        total.mean_shift += st.mean_shift
-        total.capped += st.capped
-        if it == 0:
-            total.max_gradient = st.max_gradient
-    return total

@@ -102,6 +102,11 @@ class Solver:
     adaptive_step = False  # True: time_step only bounds the step the solver picks (messages say dt <= ...)
     parameter_defaults: dict = {}  # the solver's own defaults where the declared ones do not suit it (params.py)
 
+    # --- capabilities: declared here with their defaults, overridden where a solver has them;
+    # callers (simulation, monitor, probes, preflight, io) call them without probing for them
+    supports_periodic = False  # set_periodic works (the boundary-particle solvers)
+    premise_parameter = "expected_max_speed"  # the parameter the premise warnings tell the user to raise
+
     def __init__(self, geometry, dim: int):
         self.geometry = geometry
         self.dim = dim
@@ -151,6 +156,48 @@ class Solver:
         objects while the boundary does not move: probes bin x_b once per array object."""
         return None
 
+    def set_periodic(self, axes) -> None:
+        """Make the given axes periodic (see :attr:`supports_periodic`); this solver has walls only."""
+        raise ValueError(f"solver {self.name!r} has no periodic boundaries")
+
+    @property
+    def periodic_axes(self) -> tuple[int, ...]:
+        """The axes made periodic by :meth:`set_periodic`; () for none."""
+        return ()
+
+    def interpolation_kernel(self, params):
+        """The solver's own SplineKernel (physics/kernels_cubic.py) for probes and shifting, or None:
+        probes then use poly6 on the support radius (muller2003's density kernel), and shifting
+        refuses the solver."""
+        return None
+
+    def boundary_gradient(self, state) -> np.ndarray | None:
+        """(n, 3) sum_b V_b grad W_ib of the last density pass (particle shifting's wall term),
+        or None for a solver without boundary particles."""
+        return None
+
+    def premise_speed(self, params) -> float | None:
+        """The largest flow speed the solver's sound speed is chosen for (m/s), or None for no
+        such premise; sphfluid/monitor.py warns once when the flow passes it."""
+        return None
+
+    def premise_density_variation(self, params) -> float | None:
+        """The relative compression the solver plans for, or None; monitor.py warns at 3 times it."""
+        return None
+
+    def shortened_step(self, dt: float, dt_free: float) -> None:
+        """The step just taken was shortened from ``dt_free`` to ``dt`` (Simulation.step lands on a
+        frame or the end time); a solver whose step ramps up takes note. Default: nothing."""
+
+    @property
+    def boundary_count(self) -> int:
+        """How many boundary particles the solver holds (0 without them)."""
+        return 0
+
+    def compute_density(self, state, neighbors, params) -> None:
+        """Fill ``state.rho`` (and what depends on it) from the current neighbour lists; a solver
+        whose step starts from a density sum overrides it. Default: nothing."""
+
     def step(self, state, neighbors, params, dt: float, forcing: Forcing) -> StepStats:  # pragma: no cover
         raise NotImplementedError
 
@@ -160,8 +207,7 @@ class Solver:
 
     def initialize_fields(self, state, grid, params) -> None:
         """Fill the state's derived fields (density, pressure, ...) for the initial particles."""
-        if hasattr(self, "compute_density"):
-            self.compute_density(state, grid, params)
+        self.compute_density(state, grid, params)
 
     def particle_mass(self, params) -> float:
         """Mass of one particle: rest density times the lattice cell volume dx^dim."""

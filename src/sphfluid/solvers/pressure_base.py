@@ -111,6 +111,7 @@ class ParticleSolver(Solver):
     """Shared machinery; subclasses implement ``step`` (and may extend ``time_step``)."""
 
     adaptive_step = True  # dt = min(time_step, CFL, ...): see time_step
+    supports_periodic = True
     guards_density = False  # the iterative solvers (pcisph, dfsph) stop at DENSITY_COLLAPSE
 
     def __init__(self, geometry, dim: int):
@@ -125,6 +126,7 @@ class ParticleSolver(Solver):
         self._dt = 0.0
         self.last_accel_max = 0.0
         self.pairs = BoundaryPairs()
+        self.gb: np.ndarray | None = None  # sum_b V_b grad W_ib per particle, from compute_density
         self._last_dt = 0.0
         self._unconverged = False
         self._iterations = 0
@@ -140,6 +142,16 @@ class ParticleSolver(Solver):
     @property
     def periodic_axes(self) -> tuple[int, ...]:
         return tuple(d for d in range(self.dim) if self.period[d] > 0.0)
+
+    def interpolation_kernel(self, params) -> SplineKernel:
+        return self.kernel(params)
+
+    def boundary_gradient(self, state) -> np.ndarray | None:
+        return self.gb
+
+    @property
+    def boundary_count(self) -> int:
+        return 0 if self.boundary is None else self.boundary.n
 
     def kernel(self, params) -> SplineKernel:
         kind = WENDLAND if params.wendland_kernel else CUBIC
