@@ -240,17 +240,13 @@ def default_solver() -> str:
     return _DEFAULT_SOLVER[0]
 
 
-def _loaded() -> dict[str, Param]:
-    return _BY_NAME
-
-
 def all_parameters() -> list[Param]:
     """Every declaration: the core ones, then each solver's, in declaration order."""
-    return list(_loaded().values())
+    return list(_BY_NAME.values())
 
 
 def declaration(name: str) -> Param:
-    table = _loaded()
+    table = _BY_NAME
     try:
         return table[name]
     except KeyError:
