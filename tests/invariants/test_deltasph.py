@@ -106,7 +106,7 @@ def test_pair_sums_match_numpy(dim):
     a = np.zeros_like(s.x)
     drho = np.zeros(s.n)
     p, _ = sol.accelerations(s, sim.grid, pr, Forcing(), a, drho)
-    assert sol.bcount.max() == 0  # no wall within reach: fluid pairs only
+    assert sol.step_data.sums.bcount.max() == 0  # no wall within reach: fluid pairs only
     c0 = sol.sound_speed(pr)
     B = pr.rest_density * c0 ** 2 / TAIT_GAMMA
     np.testing.assert_allclose(p, np.maximum(B * ((s.rho / pr.rest_density) ** 7 - 1), 0.0), rtol=1e-12, atol=1e-9)

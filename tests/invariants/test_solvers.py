@@ -10,6 +10,7 @@ coarse so that the module runs in about two minutes on two cores.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -258,7 +259,7 @@ def test_density_pass_records_the_boundary_pairs_of_a_brute_force_search(dim):
         expect = np.flatnonzero(r < kern.h)
         got = pr.fb_idx[pr.fb_start[i]:pr.fb_start[i + 1]]
         assert sorted(got) == sorted(expect), i
-        assert s.bcount[i] == expect.size
+        assert s.step_data.sums.bcount[i] == expect.size
         if got.size:
             near += 1
             q = slice(pr.fb_start[i], pr.fb_start[i + 1])
@@ -280,6 +281,7 @@ def test_dfsph_boundary_setup_matches_a_numpy_evaluation(dim):
     density_on_two_threads(sim, 5)
     s, st, prm = sim.solver, sim.state, sim.params
     pr, b = s.pairs, s.boundary
+    c, rho_b = s.constraints, s.step_data.rho_b
     P = pr.count
     fluid_of_pair = np.repeat(np.arange(st.n), np.diff(pr.fb_start))
     n_b = b.push_normal[pr.fb_idx[:P], :dim]
@@ -298,14 +300,14 @@ def test_dfsph_boundary_setup_matches_a_numpy_evaluation(dim):
         assert np.all(pr.fb_idx[pairs] == bb) and np.array_equal(pr.bf_fluid[q], fluid_of_pair[pairs])
         vf = st.mass[fluid_of_pair[pairs]] * inv_rho0
         scale = (vf / b.volume[bb])[:, None]  # V_b grad W -> V_f grad W
-        np.testing.assert_allclose(s.bnd_g[q], scale * g[pairs], rtol=1e-12, atol=1e-12 * np.abs(g).max())
-        np.testing.assert_allclose(s.bnd_gn[q], scale * gn[pairs], rtol=1e-12, atol=1e-12 * np.abs(g).max())
-        assert s.rho_b[bb] == pytest.approx(b.self_density[bb] + np.sum(vf * pr.fb_w[pairs]), rel=1e-12)
-        for out, grad in ((s.alpha_b, g[pairs]), (s.alpha_bv, gn[pairs])):
+        np.testing.assert_allclose(c.bnd_g[q], scale * g[pairs], rtol=1e-12, atol=1e-12 * np.abs(g).max())
+        np.testing.assert_allclose(c.bnd_gn[q], scale * gn[pairs], rtol=1e-12, atol=1e-12 * np.abs(g).max())
+        assert rho_b[bb] == pytest.approx(b.self_density[bb] + np.sum(vf * pr.fb_w[pairs]), rel=1e-12)
+        for out, grad in ((c.alpha_b, g[pairs]), (c.alpha_bv, gn[pairs])):
             expect = 1.0 / max(np.sum(vf / b.volume[bb] * np.sum(grad * grad, axis=1)), den_min)
             assert out[bb] == pytest.approx(expect, rel=1e-12)
     others = np.setdiff1d(np.arange(b.n), active)
-    assert np.array_equal(s.rho_b[others], b.self_density[others])
+    assert np.array_equal(rho_b[others], b.self_density[others])
 
 
 @pytest.mark.parametrize("dim", (2, 3))
@@ -325,26 +327,28 @@ def test_density_pass_matches_a_numpy_evaluation(dim):
     eps2 = 0.01 * kern.h ** 2  # VISC_EPS h^2 (boundary/akinci2012.py)
     den_min = 0.1 * s.lattice_gradient_sum(prm)
     x, m = st.x, st.mass
+    data = s.step_data
+    cache = data.pairs
     for i in range(st.n):
         j = sim.grid.neighbors_of(i)
-        q = slice(s.pair_start[i], s.pair_start[i + 1])
-        assert np.array_equal(s.pidx[q], j)
+        q = slice(cache.pair_start[i], cache.pair_start[i + 1])
+        assert np.array_equal(cache.pidx[q], j)
         d = x[i] - x[j]
         r = np.linalg.norm(d, axis=1)
         g = (m[j] / rho0)[:, None] * kern.grad(d)
-        np.testing.assert_allclose(s.pf[q], g, rtol=2e-6, atol=2e-6 * np.abs(g).max())  # float32 cache
+        np.testing.assert_allclose(cache.pf[q], g, rtol=2e-6, atol=2e-6 * np.abs(g).max())  # float32 cache
         pv = m[j] * np.einsum("ij,ij->i", d, kern.grad(d)) / (r * r + eps2)
-        np.testing.assert_allclose(s.pv[q], pv, rtol=2e-6, atol=2e-6 * np.abs(pv).max())
+        np.testing.assert_allclose(cache.pv[q], pv, rtol=2e-6, atol=2e-6 * np.abs(pv).max())
         db = x[i] - b.x
         near = np.linalg.norm(db, axis=1) < kern.h
         wb = kern.W(np.linalg.norm(db[near], axis=1))
         rho = m[i] * kern.W(np.zeros(1))[0] + np.sum(m[j] * kern.W(r)) + rho0 * np.sum(b.volume[near] * wb)
         assert st.rho[i] == pytest.approx(rho, rel=1e-12)
         gb = np.sum(b.volume[near, None] * kern.grad(db[near]), axis=0)
-        np.testing.assert_allclose(s.gb[i, :dim], gb, rtol=1e-9, atol=1e-9 * max(np.abs(gb).max(), 1.0))
+        np.testing.assert_allclose(data.sums.gb[i, :dim], gb, rtol=1e-9, atol=1e-9 * max(np.abs(gb).max(), 1.0))
         gsum = g.sum(axis=0) + gb
         alpha = 1.0 / max(gsum @ gsum + np.sum(g * g), den_min)
-        assert s.alpha[i] == pytest.approx(alpha, rel=1e-6)
+        assert data.alpha[i] == pytest.approx(alpha, rel=1e-6)
 
 
 # --- invariants ---------------------------------------------------------------------------------------
@@ -510,14 +514,14 @@ def test_viscosity_from_the_pair_cache_equals_the_position_pass(dim, sigma):
         sim.step()
     solver, state, params = sim.solver, sim.state, sim.params
     sim.grid.update(state.x)
-    solver.compute_density(state, sim.grid, params, factor=True, rho=state.rho)
+    data = solver.compute_density(state, sim.grid, params, factor=True, rho=state.rho)
+    assert data.pairs is not None and data.pairs.valid_for(state)  # the cached path is taken
+    uncached = dataclasses.replace(data, pairs=None)
     forcing = Forcing(center=(0.1, 0.1, 0.1), sign=1)
     got = np.zeros((state.n, dim))
-    solver.nonpressure_accelerations(state, sim.grid, params, state.rho, state.v, forcing, got)
-    assert solver._pv_for is not None  # the cached path was taken
-    solver._pv_for = None
+    solver.nonpressure_accelerations(state, sim.grid, params, state.rho, state.v, forcing, got, data)
     want = np.zeros((state.n, dim))
-    solver.nonpressure_accelerations(state, sim.grid, params, state.rho, state.v, forcing, want)
+    solver.nonpressure_accelerations(state, sim.grid, params, state.rho, state.v, forcing, want, uncached)
     g = np.array(params.gravity, dtype=float)[:dim]
     scale = np.abs(want - g).max()
     assert scale > 0.1  # viscosity and push act
@@ -525,8 +529,7 @@ def test_viscosity_from_the_pair_cache_equals_the_position_pass(dim, sigma):
     if sigma > 0.0:  # the surface forces act, and differ from the run without them
         params.set_from_text("surface_tension=0")
         bare = np.zeros((state.n, dim))
-        solver._pv_for = None
-        solver.nonpressure_accelerations(state, sim.grid, params, state.rho, state.v, forcing, bare)
+        solver.nonpressure_accelerations(state, sim.grid, params, state.rho, state.v, forcing, bare, uncached)
         assert np.abs(want - bare).max() > 100 * 1e-5 * scale
 
 

@@ -33,7 +33,7 @@ The coefficient D_i (a length squared; one of two choices):
   ``shift_particles(..., iterations=k)`` repeats the pass k times after a step.
 
 The boundary term uses the solver's per-particle sum over Akinci boundary particles
-(``solver.gb``, from the step's density pass), so particles next to walls are not pulled
+(``solver.step_data.sums.gb``, from the step's density pass), so particles next to walls are not pulled
 into them (a tank filled at rest: largest shift 0.01 dx per pass with it, 0.07 dx without). Free surfaces are not treated (the tangential shift of Lind et
 al. is not implemented): there grad C does not vanish and the pass would spread the surface.
 Meant for periodic and confined flows.
@@ -236,7 +236,7 @@ def shift_particles(sim, dt: float | None = None, *, iterations: int = 1, refres
             raise ValueError("shift_particles: no step taken yet; pass dt")
         dt = sim.last_stats.dt
     state, params = sim.state, sim.params
-    gb = getattr(solver, "gb", None)
+    gb = solver.step_data.sums.gb if hasattr(solver, "step_data") else None
     if gb is not None and (gb.shape[0] != state.n or not np.any(gb)):
         gb = None
     total = ShiftStats(0.0, 0.0, 0, 0.0)

@@ -52,6 +52,8 @@ the result of the previous step), and in ``extra`` the solves' own residuals.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numba as nb
 import numpy as np
 
@@ -61,7 +63,7 @@ from ..params import Param, declare
 from ..physics.sph_passes import pair_divergence
 from ..physics.sph_passes import pressure_velocity_range as _apply_range
 from .base import StepStats
-from .pressure_base import MIN_NEIGHBOURS, ParticleSolver
+from .pressure_base import MIN_NEIGHBOURS, ParticleSolver, StepData
 
 declare(
     Param("dfsph_density_tolerance", "%", 0.05, 1e-4, 10.0,
@@ -267,15 +269,71 @@ def _sum_max(parts) -> tuple[float, float]:
     return sum(p[0] for p in parts), max(p[1] for p in parts)
 
 
+def _none() -> np.ndarray:
+    return np.zeros(0)
+
+
+@dataclass(eq=False)
+class BoundaryConstraints:
+    """The boundary particles' constraints of one step (n_b boundary particles, P the capacity of
+    the step's fluid-boundary pairs, BoundaryPairs), written by :meth:`DFSPH.boundary_setup`
+    (:func:`_bnd_setup_range`, inside the density pass) and read by the boundary residuals of
+    both solves (:meth:`DFSPH._measure`); only the active boundary particles' entries are valid.
+
+    * ``alpha_b``, ``alpha_bv`` (n_b,) float64, m^2: 1 / sum_f V_f V_b |G_bf|^2 for the density
+      solve (G radial) and the divergence solve (G projected onto the push normal).
+    * ``bnd_g``, ``bnd_gn`` (P, dim) float64, 1/m: V_f grad W_bf in boundary-major order, radial
+      and projected (the fluid-major projected copy is ``BoundaryPairs.fb_gn``).
+    """
+
+    alpha_b: np.ndarray = field(default_factory=_none)
+    alpha_bv: np.ndarray = field(default_factory=_none)
+    bnd_g: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    bnd_gn: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+
+
+@dataclass(eq=False)
+class SolveData:
+    """What both solves of one step read besides the velocities and stiffnesses: made at the start
+    of :meth:`DFSPH.step`, passed to :meth:`DFSPH._solve`, :meth:`DFSPH._measure` and
+    :meth:`DFSPH._apply`.
+
+    * ``data``: the step's density pass (:class:`StepData`: pair cache, alpha, boundary sums
+      with gb and ncount, rho_b).
+    * ``rho`` (n,) float64, kg/m^3: the step's summed density (the scratch committed after the
+      guard); read by the density residual.
+    * ``target`` (float, 1): the density the density solve aims at over rho0: 1, or in a confined
+      flow the mean density (DFSPH.step says why).
+    * ``err`` (n,) float64, 1: the fluid's residuals, written by each residual pass (divergence
+      solve: D rho / Dt / rho0 in 1/s; density solve: rho* / rho0 - target); after the step the
+      density solve's, committed as the field ``dfsph_density_adv``.
+    * ``constraints``: the boundary particles' constraints (:class:`BoundaryConstraints`).
+    """
+
+    data: StepData
+    rho: np.ndarray
+    target: float
+    err: np.ndarray
+    constraints: BoundaryConstraints
+
+
 class DFSPH(ParticleSolver):
     name = "dfsph"
     guards_density = True
     citation = ("Bender & Koschier 2015/2017, Divergence-Free SPH (for Incompressible and Viscous Fluids); "
                 "boundary: Akinci et al. 2012; surface tension: Akinci et al. 2013")
 
+    def __init__(self, geometry, dim: int):
+        super().__init__(geometry, dim)
+        # the boundary particles' stiffness of the last step (times dt for kappa_bv), for the warm start
+        self._kappa_b: np.ndarray | None = None
+        self._kappa_bv: np.ndarray | None = None
+        # written by boundary_setup (in each density pass), read by both solves
+        self.constraints = BoundaryConstraints()
+
     def prepare(self, state, params) -> None:
         super().prepare(state, params)
-        self._kappa_b = None  # the boundary particles' stiffness, for the warm start
+        self._kappa_b = None
         self._kappa_bv = None
         state.add_field("dfsph_alpha")
         state.add_field("dfsph_kappa")
@@ -297,67 +355,71 @@ class DFSPH(ParticleSolver):
             if name in saved:
                 setattr(self, "_" + name, np.ascontiguousarray(saved[name], dtype=np.float64))
 
-    def compute_density(self, state, neighbors, params, factor: bool = True, rho=None, alpha=None) -> None:
-        super().compute_density(state, neighbors, params, factor=factor, rho=rho, alpha=alpha)
+    def compute_density(self, state, neighbors, params, factor: bool = True, rho=None, alpha=None) -> StepData:
+        return super().compute_density(state, neighbors, params, factor=factor, rho=rho, alpha=alpha)
 
-    def boundary_setup(self, state, params) -> None:
+    def boundary_setup(self, state, params, data: StepData) -> None:
         """One pass over the boundary particles next to the fluid (:func:`_bnd_setup_range`): the
         constraints' gradients in boundary-major order, radial and projected onto the wall normal
-        (``bnd_g``, ``bnd_gn``; and the projected ones fluid-major), rho_b, alpha_b and alpha_bv."""
+        (``bnd_g``, ``bnd_gn``; and the projected ones fluid-major), rho_b (into ``data``), alpha_b and
+        alpha_bv (into ``self.constraints``)."""
         b = self.boundary
         pr = self.pairs
-        self.alpha_b = self.buf("alpha_b", b.n)
-        self.alpha_bv = self.buf("alpha_bv", b.n)
         cap = pr.bf_pair.shape[0]  # the pairs' capacity (BoundaryPairs.take), so the buffers last
-        self.bnd_g = self.buf("bnd_g", cap, self.dim)
-        self.bnd_gn = self.buf("bnd_gn", cap, self.dim)
-        self.rho_b[:] = b.self_density
+        c = self.constraints = BoundaryConstraints(self.buf("alpha_b", b.n), self.buf("alpha_bv", b.n),
+                                                   self.buf("bnd_g", cap, self.dim), self.buf("bnd_gn", cap, self.dim))
+        data.rho_b[:] = b.self_density
         if pr.count:
             parallel.run(_bnd_setup_range, pr.active.shape[0], pr.active, pr.bf_start, pr.bf_pair, pr.bf_fluid,
                          pr.fb_g, pr.fb_w, b.push_normal, state.mass, 1.0 / params.rest_density, b.volume,
-                         b.self_density, 0.1 * self.lattice_gradient_sum(params), self.bnd_g, self.bnd_gn,
-                         pr.projection_buffer(), self.rho_b, self.alpha_b, self.alpha_bv)
+                         b.self_density, 0.1 * self.lattice_gradient_sum(params), c.bnd_g, c.bnd_gn,
+                         pr.projection_buffer(), data.rho_b, c.alpha_b, c.alpha_bv)
 
     # --- one solve: shared by the divergence and the density solve --------------------------------
-    def _measure(self, divergence, state, neighbors, params, v, dt, err, k, err_b, k_b, accumulate=False,
+    def _measure(self, divergence, sd: SolveData, state, params, v, dt, err, k, err_b, k_b, accumulate=False,
                  kappa_b=None):
+        """The residuals of one solve (fluid into ``err``, boundary into ``err_b``) and the stiffness
+        increments k, k_b; returns the fluid's (average, largest) residual."""
         n = state.n
         clamp = params.dfsph_free_surface
+        data = sd.data
+        cache = data.pairs
         if divergence:
-            parts = parallel.run(_divergence_range, n, v, self.pair_start, self.pidx, self.pf, self.gb, self.alpha,
-                                 self.ncount, MIN_NEIGHBOURS[self.dim] if clamp else 0, clamp, dt, err, k,
-                                 self.dim_tag)
+            parts = parallel.run(_divergence_range, n, v, cache.pair_start, cache.pidx, cache.pf, data.sums.gb,
+                                 data.alpha, data.sums.ncount, MIN_NEIGHBOURS[self.dim] if clamp else 0, clamp, dt,
+                                 err, k, self.dim_tag)
         else:
-            parts = parallel.run(_density_adv_range, n, v, self.rho, params.rest_density, self.target,
-                                 self.pair_start, self.pidx, self.pf, self.gb, self.alpha, clamp, dt, err, k,
+            parts = parallel.run(_density_adv_range, n, v, sd.rho, params.rest_density, sd.target,
+                                 cache.pair_start, cache.pidx, cache.pf, data.sums.gb, data.alpha, clamp, dt, err, k,
                                  self.dim_tag)
         total, worst = _sum_max(parts)
         if self.pairs.count:
-            alpha_b = self.alpha_bv if divergence else self.alpha_b
-            g = self._bnd_gradient(divergence)[1]
-            bparts = parallel.run(_bnd_measure_range, self.pairs.active.shape[0], self.pairs.active, divergence, v,
-                                  self.pairs.bf_start, self.pairs.bf_fluid, g, self.rho_b, alpha_b, clamp, dt,
-                                  err_b, k_b, accumulate, k_b if kappa_b is None else kappa_b)
-            self._bnd_err = _sum_max(bparts)
+            c = sd.constraints
+            alpha_b = c.alpha_bv if divergence else c.alpha_b
+            g = self._bnd_gradient(divergence, c)[1]
+            parallel.run(_bnd_measure_range, self.pairs.active.shape[0], self.pairs.active, divergence, v,
+                         self.pairs.bf_start, self.pairs.bf_fluid, g, data.rho_b, alpha_b, clamp, dt,
+                         err_b, k_b, accumulate, k_b if kappa_b is None else kappa_b)
         else:
             err_b[:] = 0.0
             k_b[:] = 0.0
-            self._bnd_err = (0.0, 0.0)
         return total / max(n, 1), worst
 
-    def _bnd_gradient(self, divergence):
+    def _bnd_gradient(self, divergence, constraints: BoundaryConstraints):
         """The boundary constraints' gradients, fluid-major (the pressure apply: V_b grad W_ib) and
         boundary-major (the boundary residuals: V_f grad W_bf): along the wall normal in the divergence
         solve, radial in the density solve (module docstring)."""
         pr = self.pairs
-        return (pr.fb_gn, self.bnd_gn) if divergence else (pr.fb_g, self.bnd_g)
+        return (pr.fb_gn, constraints.bnd_gn) if divergence else (pr.fb_g, constraints.bnd_g)
 
-    def _apply(self, state, neighbors, v, k, kappa, k_b, dt, accumulate, divergence):
+    def _apply(self, sd: SolveData, state, v, k, kappa, k_b, dt, accumulate, divergence):
         pr = self.pairs
-        parallel.run(_apply_range, state.n, v, k, kappa, k_b, self.pair_start, self.pidx, self.pf, self.gb,
-                     pr.fb_start, pr.fb_idx, self._bnd_gradient(divergence)[0], dt, accumulate, self.dim_tag)
+        cache = sd.data.pairs
+        parallel.run(_apply_range, state.n, v, k, kappa, k_b, cache.pair_start, cache.pidx, cache.pf,
+                     sd.data.sums.gb, pr.fb_start, pr.fb_idx, self._bnd_gradient(divergence, sd.constraints)[0], dt,
+                     accumulate, self.dim_tag)
 
-    def _solve(self, divergence, state, neighbors, params, v, dt, warm, warm_b, warm_divisor, tol, min_iter,
+    def _solve(self, divergence, sd: SolveData, state, params, v, dt, warm, warm_b, warm_divisor, tol, min_iter,
                tol_max=0.0):
         """Jacobi iterations on v until the average residual is below tol.
 
@@ -368,7 +430,7 @@ class DFSPH(ParticleSolver):
         """
         n = state.n
         nb = self.boundary.n
-        err = self.err
+        err = sd.err
         k = self.buf("k", n)
         kappa = self.buf("kappa_div" if divergence else "kappa_den", n)
         name = "kappa_b_div" if divergence else "kappa_b_den"
@@ -390,15 +452,15 @@ class DFSPH(ParticleSolver):
         else:
             kappa_b[:] = 0.0
         if warm is not None and (kappa.any() or kappa_b.any()):
-            self._apply(state, neighbors, v, kappa, kappa, kappa_b, dt, False, divergence)
-        avg, worst = self._measure(divergence, state, neighbors, params, v, dt, err, k, err_b, k_b)
+            self._apply(sd, state, v, kappa, kappa, kappa_b, dt, False, divergence)
+        avg, worst = self._measure(divergence, sd, state, params, v, dt, err, k, err_b, k_b)
         scale = dt if divergence else 1.0  # the divergence residual is a rate: compare rate * dt
         it = 0
         max_iter = params.dfsph_max_iterations
         while (avg * scale > tol or it < min_iter or (tol_max > 0.0 and worst * scale > tol_max)) and it < max_iter:
-            self._apply(state, neighbors, v, k, kappa, k_b, dt, True, divergence)  # kappa += k
+            self._apply(sd, state, v, k, kappa, k_b, dt, True, divergence)  # kappa += k
             # kappa_b += k_b, in the boundary residual's pass
-            avg, worst = self._measure(divergence, state, neighbors, params, v, dt, err, k, err_b, k_b, True, kappa_b)
+            avg, worst = self._measure(divergence, sd, state, params, v, dt, err, k, err_b, k_b, True, kappa_b)
             it += 1
         return it, avg * scale, worst * scale, kappa, kappa_b
 
@@ -421,14 +483,15 @@ class DFSPH(ParticleSolver):
         7. stability guard; x, v and the warm-start values are committed only if it passes.
         """
         # new values of state fields go to scratch arrays, committed after the guard (base.Solver)
-        self.rho = rho = self.scratch("rho", state.rho)
+        rho = self.scratch("rho", state.rho)
         alpha = self.scratch("dfsph_alpha", state.extra["dfsph_alpha"])
-        self.err = self.scratch("dfsph_density_adv", state.extra["dfsph_density_adv"])
-        self.compute_density(state, neighbors, params, factor=True, rho=rho, alpha=alpha)  # step 2
+        err = self.scratch("dfsph_density_adv", state.extra["dfsph_density_adv"])
+        data = self.compute_density(state, neighbors, params, factor=True, rho=rho, alpha=alpha)  # step 2
         # the density the constant-density solve aims at: rho0, or in a confined flow (no free
         # surface) the mean density, since a uniform offset cannot be removed from a box whose
         # volume is fixed (particle disorder moves the summed mean density off rho0 by ~0.1 %)
-        self.target = 1.0 if params.dfsph_free_surface else float(rho.mean()) / params.rest_density
+        target = 1.0 if params.dfsph_free_surface else float(rho.mean()) / params.rest_density
+        sd = SolveData(data, rho, target, err, self.constraints)
         v = self.scratch("v", state.v)
         np.copyto(v, state.v)
         warm = params.dfsph_warm_start
@@ -441,7 +504,7 @@ class DFSPH(ParticleSolver):
             # kappa_v is stored times the step size (SPlisHSPlasH): rescaled to this step (divided by dt)
             w = state.extra["dfsph_kappa_v"] if warm else None
             wb = self._kappa_bv if warm else None
-            it_v, div_avg, div_max, kappa_v, kappa_bv = self._solve(True, state, neighbors, params, v, dt, w, wb,
+            it_v, div_avg, div_max, kappa_v, kappa_bv = self._solve(True, sd, state, params, v, dt, w, wb,
                                                                     dt, params.dfsph_divergence_tolerance / 100.0,
                                                                     MIN_DIVERGENCE_ITERATIONS)
             np.multiply(kappa_v, dt, out=new_kappa_v)
@@ -451,13 +514,13 @@ class DFSPH(ParticleSolver):
             new_kappa_v[:] = 0.0
         # step 4: non-pressure accelerations and the predicted velocity
         a = self.scratch("a", state.a)
-        self.nonpressure_accelerations(state, neighbors, params, rho, v, forcing, a)
+        self.nonpressure_accelerations(state, neighbors, params, rho, v, forcing, a, data)
         a *= dt  # (a is overwritten with the step's total acceleration below)
         v += a
         # step 5: constant-density solve
         w = state.extra["dfsph_kappa"] if warm else None
         wb = self._kappa_b if warm else None
-        it, den_avg, den_max, kappa, kappa_b = self._solve(False, state, neighbors, params, v, dt, w, wb, 1.0,
+        it, den_avg, den_max, kappa, kappa_b = self._solve(False, sd, state, params, v, dt, w, wb, 1.0,
                                                            params.dfsph_density_tolerance / 100.0,
                                                            MIN_DENSITY_ITERATIONS,
                                                            params.dfsph_max_density_tolerance / 100.0)
@@ -475,7 +538,7 @@ class DFSPH(ParticleSolver):
                            divergence_error_avg=div_avg, divergence_error_max=div_max,
                            boundary_pressure_max=float(new_kappa_b.max(initial=0.0)) * params.rest_density)
         # steps 6-7
-        self.finish(state, params, dt, rho, v, stats, a=a, p=p, dfsph_alpha=alpha, dfsph_density_adv=self.err,
+        self.finish(state, params, dt, rho, v, stats, a=a, p=p, dfsph_alpha=alpha, dfsph_density_adv=err,
                     dfsph_kappa=new_kappa, dfsph_kappa_v=new_kappa_v)
         self._kappa_b = new_kappa_b
         self._kappa_bv = new_kappa_bv

@@ -134,7 +134,7 @@ from ..physics.csf import colour_gradient_pass, curvature_pass, force_pass
 from ..physics.kernels_cubic import TINY, cohesion_w, kernel_f_inv
 from ..physics.sph_passes import gather_neighbours, neighbour_scratch, nonpressure_pass, wrap
 from .base import InstabilityDetected, StepStats, gravity3
-from .pressure_base import ParticleSolver
+from .pressure_base import BoundarySums, ParticleSolver, StepData
 
 TAIT_GAMMA = 7.0
 AV_EPS = 0.01  # the 0.01 h_s^2 regulariser of Monaghan's Pi_ij [M92]
@@ -501,21 +501,20 @@ class DeltaSPH(ParticleSolver):
         b = self.ensure_boundary(params)
         kern = self.kernel(params)
         _, _, beta, c_adh = self.surface_tension_coefficients(params)
-        self.gb = self.buf("gb", n, 3)
-        self.bvisc = self.buf("bvisc", n)
-        self.badh = self.buf("badh", n, 3)
-        self.bcount = self.buf("bcount", n, 1, np.int32)
+        s = BoundarySums(self.buf("gb", n, 3), self.buf("bvisc", n), self.buf("badh", n, 3),
+                         self.buf("bcount", n, 1, np.int32))
+        self.step_data = StepData(s)
         bsw = self.buf("bsw", n)
         pairs = self.pairs
         while True:
             rec_idx, rec_w, rec_g, cap = pairs.records(parallel.threads(), self.dim)
             written = parallel.run_indexed(boundary_sums_range, n, state.x, *b.args(), kern.h, kern.kind, kern.w_norm,
                                            c_adh if beta > 0 else 0.0, b.max_candidates, rec_idx, rec_w, rec_g, cap,
-                                           bsw, self.gb, self.bvisc, self.badh, self.bcount)
+                                           bsw, s.gb, s.bvisc, s.badh, s.bcount)
             if max(written) <= cap:
                 break
             pairs.grow(written)
-        pairs.take(self.bcount, written, b)
+        pairs.take(s.bcount, written, b)
 
     def _external_accelerations(self, state, neighbors, params, forcing, out) -> None:
         """Gravity, the walls' laminar viscosity, adhesion, push/pull into ``out`` (and the CSF surface
@@ -533,14 +532,14 @@ class DeltaSPH(ParticleSolver):
         # no fluid pair loop
         marker = (np.zeros(2, dtype=np.int64), np.zeros(2, dtype=np.int32), np.zeros(2, dtype=np.float32))
         nonpressure_pass(state.x, state.v, state.mass, state.rho, neighbors.nbr, neighbors.nbr_count, self.period,
-                         kern, params.rest_density, 0.0, mu * params.boundary_viscosity, self.bvisc, normals, 0.0,
-                         c_coh, self.badh, beta, gravity3(params),
+                         kern, params.rest_density, 0.0, mu * params.boundary_viscosity, self.step_data.sums.bvisc,
+                         normals, 0.0, c_coh, self.step_data.sums.badh, beta, gravity3(params),
                          forcing.packed(params.interaction_radius, params.interaction_strength), out, marker)
         if params.csf_surface_tension and params.surface_tension > 0.0:
             grad_c = self.buf("csf_grad_c", state.n, 3)
             self.curvature = self.buf("csf_curvature", state.n)
             colour_gradient_pass(state.x, state.mass, params.rest_density, neighbors.nbr, neighbors.nbr_count,
-                                 self.period, kern, self.gb, grad_c)
+                                 self.period, kern, self.step_data.sums.gb, grad_c)
             self.surface_delta = self.buf("csf_delta", state.n)
             curvature_pass(state.x, state.mass, params.rest_density, neighbors.nbr, neighbors.nbr_count, self.period,
                            kern, grad_c, self.curvature, self.surface_delta)

@@ -143,10 +143,11 @@ class PCISPH(ParticleSolver):
         """
         n = state.n
         rho = self.scratch("rho", state.rho)
-        self.compute_density(state, neighbors, params, factor=True, rho=rho)  # step 2 (+ pair cache)
+        data = self.compute_density(state, neighbors, params, factor=True, rho=rho)  # step 2 (+ pair cache)
+        cache, gb = data.pairs, data.sums.gb
         b = self.boundary
         a_np = self.buf("a_np", n, self.dim)
-        self.nonpressure_accelerations(state, neighbors, params, rho, state.v, forcing, a_np)  # step 3
+        self.nonpressure_accelerations(state, neighbors, params, rho, state.v, forcing, a_np, data)  # step 3
         k = self.buf("k", n)
         k[:] = 0.0
         k_b = self.buf("k_b", b.n)
@@ -165,18 +166,18 @@ class PCISPH(ParticleSolver):
         avg = worst = 0.0
         while it < params.pcisph_max_iterations:
             parallel.run(_predict_velocity_range, n, state.v, a_np, a_p, dt, vp)
-            parts = parallel.run(_predicted_density_range, n, vp, rho, inv_rho0, dt, self.pair_start, self.pidx,
-                                 self.pf, pr.fb_start, pr.fb_g, scale, err, k, self.dim_tag)
+            parts = parallel.run(_predicted_density_range, n, vp, rho, inv_rho0, dt, cache.pair_start, cache.pidx,
+                                 cache.pf, pr.fb_start, pr.fb_g, scale, err, k, self.dim_tag)
             avg = sum(p[0] for p in parts) / max(n, 1)
             worst = max(p[1] for p in parts)
             it += 1
             if pr.count:
                 parallel.run(_predicted_bnd_density_range, pr.active.shape[0], pr.active, vp, state.mass, inv_rho0,
-                             self.rho_b, b.volume, pr.bf_start, pr.bf_fluid, pr.bf_g, dt, scale, k_b)
+                             data.rho_b, b.volume, pr.bf_start, pr.bf_fluid, pr.bf_g, dt, scale, k_b)
             # a_p = - sum_j V_j (k_i + k_j) grad W_ij - sum_b V_b (k_i + k_b) grad W_ib at x(t)
             a_p[:] = 0.0
-            parallel.run(pressure_velocity_range, n, a_p, k, dummy, k_b, self.pair_start, self.pidx, self.pf,
-                         self.gb, pr.fb_start, pr.fb_idx, pr.fb_g, 1.0, False, self.dim_tag)
+            parallel.run(pressure_velocity_range, n, a_p, k, dummy, k_b, cache.pair_start, cache.pidx, cache.pf,
+                         gb, pr.fb_start, pr.fb_idx, pr.fb_g, 1.0, False, self.dim_tag)
             if it >= MIN_ITERATIONS and avg <= tol:
                 break  # as SPlisHSPlasH: the last correction is applied, the error is the one it corrected
         a = self.scratch("a", state.a)

@@ -34,6 +34,7 @@ density n = rho0 / m (docs/solvers.md):
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -107,6 +108,87 @@ TARGET_ITERATIONS = 30
 MIN_NEIGHBOURS = {2: 7, 3: 20}
 
 
+def _empty(*shape, dtype=np.float64) -> np.ndarray:
+    return np.zeros(shape, dtype=dtype)
+
+
+@dataclass(eq=False)
+class BoundarySums:
+    """The fluid particles' sums over their boundary neighbours b (boundary/akinci2012.py
+    ``boundary_sums_range``), n the fluid particles. Written by the density pass
+    (:meth:`ParticleSolver.compute_density`; deltasph: its boundary pass); the arrays are the
+    solver's work buffers, overwritten by the next step's pass.
+
+    * ``gb`` (n, 3) float64, 1/m: sum_b V_b grad W_ib (third column 0 in 2D). Read by DFSPH's
+      residuals and pressure apply, PCISPH's pressure apply, the CSF colour gradient, particle
+      shifting (physics/shifting.py, after the step).
+    * ``bvisc`` (n,) float64, 1/m^2: sum_b V_b (x_ib . grad W_ib) / (r^2 + 0.01 h^2), the wall's
+      viscous weight. Read by the non-pressure pass.
+    * ``badh`` (n, 3) float64, m^dim times the adhesion kernel's unit: sum_b V_b A(r) x_ib / r, the adhesion sum (0 without adhesion).
+      Read by the non-pressure pass.
+    * ``bcount`` (n,) int32: boundary neighbours of i. Read by ``BoundaryPairs.take`` (inside
+      the density pass) to lay out the fluid-major pairs.
+    * ``ncount`` (n,) int32: fluid + boundary neighbours of i (empty in deltasph, whose pass does
+      not count them). Read by DFSPH's divergence residual (the free-surface test, MIN_NEIGHBOURS).
+    """
+
+    gb: np.ndarray = field(default_factory=lambda: _empty(0, 3))
+    bvisc: np.ndarray = field(default_factory=lambda: _empty(0))
+    badh: np.ndarray = field(default_factory=lambda: _empty(0, 3))
+    bcount: np.ndarray = field(default_factory=lambda: _empty(0, dtype=np.int32))
+    ncount: np.ndarray = field(default_factory=lambda: _empty(0, dtype=np.int32))
+
+
+@dataclass(eq=False)
+class PairCache:
+    """The fluid pairs' cache written by the density pass with ``factor`` (physics/sph_passes.py
+    ``density_pass``): pair p = pair_start[i] + t of particle i, its t-th neighbour. Read by the
+    pressure sweeps (DFSPH, PCISPH: ``pf``), the normals and the viscosity of the non-pressure
+    pass (``pf``, ``pv``) while the positions are those it was computed for (:meth:`valid_for`).
+
+    * ``pair_start`` (n + 1,) int64: the first pair of each particle (a prefix sum of nbr_count).
+    * ``pidx`` (capacity,) int32: the neighbour j of pair p.
+    * ``pf`` (capacity, dim) float32, 1/m: V_j grad W_ij (V_j = m_j / rho0).
+    * ``pv`` (capacity,) float32, kg/m^(dim+2): m_j (x_ij . grad W_ij) / (r^2 + 0.01 h^2), the viscous
+      weight of [MFZ97] eq. (8).
+    * ``x``, ``step``: the position array (by identity) and the state's step count the cache
+      holds for; a later step or new positions make it stale.
+    """
+
+    pair_start: np.ndarray
+    pidx: np.ndarray
+    pf: np.ndarray
+    pv: np.ndarray
+    x: np.ndarray
+    step: int
+
+    def valid_for(self, state) -> bool:
+        """Whether the cache holds for the state's current positions (same array, same step)."""
+        return self.x is state.x and self.step == state.step
+
+
+@dataclass(eq=False)
+class StepData:
+    """What one step's density pass (:meth:`ParticleSolver.compute_density`) computes and the
+    step's later passes read; returned by it and passed to them, and kept as
+    ``ParticleSolver.step_data`` (the last one: particle shifting reads ``sums.gb`` after the step).
+
+    * ``sums``: the boundary sums (:class:`BoundarySums`).
+    * ``rho_b`` (n_b,) float64, 1: the boundary particles' densities over rho0, self_density_b +
+      sum_f V_f W_bf, written by ``boundary_setup``; read by WCSPH (their Tait pressure), PCISPH's
+      and DFSPH's boundary residuals.
+    * ``alpha`` (n,) float64, m^2: DFSPH's factor 1 / (|sum_j V_j grad W_ij|^2 + sum_j |V_j grad
+      W_ij|^2) [BK17 eq. (11)] with ``factor``, else None; read by DFSPH's residuals.
+    * ``pairs``: the pair cache (:class:`PairCache`) with ``factor``, else None (the non-pressure
+      pass then evaluates the kernels from the positions).
+    """
+
+    sums: BoundarySums = field(default_factory=BoundarySums)
+    rho_b: np.ndarray = field(default_factory=lambda: _empty(0))
+    alpha: np.ndarray | None = None
+    pairs: PairCache | None = None
+
+
 class ParticleSolver(Solver):
     """Shared machinery; subclasses implement ``step`` (and may extend ``time_step``)."""
 
@@ -128,6 +210,13 @@ class ParticleSolver(Solver):
         self._last_dt = 0.0
         self._unconverged = False
         self._iterations = 0
+        # the last density pass's results (compute_density); empty until the first
+        self.step_data = StepData()
+        # lattice sums cached per (h, kernel kind, spacing): laplacian_normalisation, lattice_gradient_sum
+        self._lap_key: tuple | None = None
+        self._lap = 0.0
+        self._lgs_key: tuple | None = None
+        self._lgs = 0.0
 
     # --- configuration ------------------------------------------------------------------
     def set_periodic(self, axes) -> None:
@@ -185,7 +274,7 @@ class ParticleSolver(Solver):
         dx = params.particle_spacing
         kern = self.kernel(params)
         key = (kern.h, kern.kind, dx)
-        if getattr(self, "_lap_key", None) != key:
+        if self._lap_key != key:
             m = int(math.ceil(kern.h / dx)) + 1
             axis = np.arange(-m, m + 1) * dx
             sites = np.stack(np.meshgrid(*([axis] * self.dim), indexing="ij"), -1).reshape(-1, self.dim)
@@ -203,7 +292,7 @@ class ParticleSolver(Solver):
         dx = params.particle_spacing
         kern = self.kernel(params)
         key = (kern.h, kern.kind, dx)
-        if getattr(self, "_lgs_key", None) != key:
+        if self._lgs_key != key:
             m = int(math.ceil(kern.h / dx)) + 1
             axis = np.arange(-m, m + 1) * dx
             sites = np.stack(np.meshgrid(*([axis] * self.dim), indexing="ij"), -1).reshape(-1, self.dim)
@@ -238,82 +327,89 @@ class ParticleSolver(Solver):
             gamma = 0.0  # no cohesion: the CSF force instead; adhesion keeps [AAT13]'s scale
         return gamma, cohesion_norm(self.dim, h), beta, adhesion_norm(self.dim, h) if beta > 0 else 0.0
 
-    def compute_density(self, state, neighbors, params, factor: bool = False, rho=None, alpha=None) -> None:
+    def boundary_sum_buffers(self, n: int) -> BoundarySums:
+        """The work buffers of the boundary sums of n particles (their values are the last pass's)."""
+        return BoundarySums(self.buf("gb", n, 3), self.buf("bvisc", n), self.buf("badh", n, 3),
+                            self.buf("bcount", n, 1, np.int32), self.buf("ncount", n, 1, np.int32))
+
+    def compute_density(self, state, neighbors, params, factor: bool = False, rho=None, alpha=None) -> StepData:
         """Density by summation with the boundary contribution (into ``rho``, default the state's),
         the per-particle boundary sums, the boundary particles' densities, and with ``factor``
-        DFSPH's alpha (into ``alpha``) and the pair cache of V_j grad W_ij."""
+        DFSPH's alpha (into ``alpha``) and the pair cache of V_j grad W_ij. Returns them as a
+        :class:`StepData` (also kept as ``self.step_data``)."""
         n = state.n
         rho = state.rho if rho is None else rho
         b = self.ensure_boundary(params)
         kern = self.kernel(params)
         _, _, beta, c_adh = self.surface_tension_coefficients(params)
-        self.gb = self.buf("gb", n, 3)
-        self.bvisc = self.buf("bvisc", n)
-        self.badh = self.buf("badh", n, 3)
-        self.bcount = self.buf("bcount", n, 1, np.int32)
-        self.ncount = self.buf("ncount", n, 1, np.int32)
+        sums = self.boundary_sum_buffers(n)
+        cache = None
         if factor:
-            self.alpha = self.buf("alpha", n) if alpha is None else alpha
-            self.pair_start = self.buf("pair_start", n + 1, 1, np.int64)
-            np.cumsum(neighbors.nbr_count, out=self.pair_start[1:])
-            npairs = int(self.pair_start[-1])
+            alpha = self.buf("alpha", n) if alpha is None else alpha
+            pair_start = self.buf("pair_start", n + 1, 1, np.int64)
+            np.cumsum(neighbors.nbr_count, out=pair_start[1:])
+            npairs = int(pair_start[-1])
             if self._work.get("pidx") is None or self._work["pidx"].shape[0] < npairs or \
                     self._work["pf"].shape[1] != self.dim:
                 cap = int(npairs * 1.2) + 16
                 self._work["pidx"] = np.zeros(cap, dtype=np.int32)
                 self._work["pf"] = np.zeros((cap, self.dim), dtype=np.float32)
                 self._work["pv"] = np.zeros(cap, dtype=np.float32)
-            self.pidx, self.pf, self.pv = self._work["pidx"], self._work["pf"], self._work["pv"]
+            pidx, pf, pv = self._work["pidx"], self._work["pf"], self._work["pv"]
             density_pass(state.x, state.mass, neighbors.nbr, neighbors.nbr_count, self.period, kern,
-                         params.rest_density, b, self.pairs, c_adh if beta > 0 else 0.0, rho, self.gb, self.bvisc,
-                         self.badh, self.bcount, self.ncount, self.buf("bsw", n), self.alpha, self.pair_start,
-                         self.pidx, self.pf, 0.1 * self.lattice_gradient_sum(params), self.pv)
+                         params.rest_density, b, self.pairs, c_adh if beta > 0 else 0.0, rho, sums.gb, sums.bvisc,
+                         sums.badh, sums.bcount, sums.ncount, self.buf("bsw", n), alpha, pair_start,
+                         pidx, pf, 0.1 * self.lattice_gradient_sum(params), pv)
             # the viscous pair weights hold for these positions (until the state's step changes)
-            self._pv_for = (state.x, state.step)
+            cache = PairCache(pair_start, pidx, pf, pv, state.x, state.step)
         else:
-            self._pv_for = None
+            alpha = None
             density_pass(state.x, state.mass, neighbors.nbr, neighbors.nbr_count, self.period, kern,
-                         params.rest_density, b, self.pairs, c_adh if beta > 0 else 0.0, rho, self.gb, self.bvisc,
-                         self.badh, self.bcount, self.ncount, self.buf("bsw", n))
+                         params.rest_density, b, self.pairs, c_adh if beta > 0 else 0.0, rho, sums.gb, sums.bvisc,
+                         sums.badh, sums.bcount, sums.ncount, self.buf("bsw", n))
         # the boundary particles' own densities (their pressure, boundary/akinci2012.py); the pairs
         # were recorded by the density pass
-        self.rho_b = self.buf("rho_b", b.n)
-        self.boundary_setup(state, params)
+        data = StepData(sums, self.buf("rho_b", b.n), alpha, cache)
+        self.step_data = data
+        self.boundary_setup(state, params, data)
+        return data
 
-    def boundary_setup(self, state, params) -> None:
+    def boundary_setup(self, state, params, data: StepData) -> None:
         """The passes over the boundary particles after the density pass: the boundary-major copy of the
-        pairs' gradients (BoundaryPairs.bf_g) and the boundary particles' densities ``rho_b``."""
+        pairs' gradients (BoundaryPairs.bf_g) and the boundary particles' densities ``data.rho_b``."""
         self.pairs.boundary_major()
-        boundary_density_pass(self.pairs, self.boundary, state.mass, params.rest_density, self.rho_b)
+        boundary_density_pass(self.pairs, self.boundary, state.mass, params.rest_density, data.rho_b)
 
-    def nonpressure_accelerations(self, state, neighbors, params, rho, v, forcing, out) -> None:
+    def nonpressure_accelerations(self, state, neighbors, params, rho, v, forcing, out, data: StepData) -> None:
         """Gravity, viscosity (fluid and walls), surface tension ([AAT13], or with csf_surface_tension the
-        continuum surface force of physics/csf.py), adhesion, push/pull into ``out``."""
+        continuum surface force of physics/csf.py), adhesion, push/pull into ``out``; ``data``: this
+        step's density pass (its boundary sums, and its pair cache where it holds for the positions)."""
         kern = self.kernel(params)
         gamma, c_coh, beta, _ = self.surface_tension_coefficients(params)
         normals = self.buf("normals", state.n, 3)
         mu = params.viscosity / self.laplacian_normalisation(params) if params.viscosity > 0 else 0.0
+        sums = data.sums
         # the pair cache of this step's density pass, if the positions are still those
-        cached = getattr(self, "_pv_for", None)
-        fresh = cached is not None and cached[0] is state.x and cached[1] == state.step
-        pair_cache = (self.pair_start, self.pidx, self.pv) if fresh else None
+        cached = data.pairs
+        fresh = cached is not None and cached.valid_for(state)
+        pair_cache = (cached.pair_start, cached.pidx, cached.pv) if fresh else None
         if gamma > 0.0:
             normals_pass(state.x, state.mass, rho, neighbors.nbr, neighbors.nbr_count, self.period, kern, normals,
-                         (self.pair_start, self.pidx, self.pf) if fresh else None, params.rest_density)
+                         (cached.pair_start, cached.pidx, cached.pf) if fresh else None, params.rest_density)
         nonpressure_pass(state.x, v, state.mass, rho, neighbors.nbr, neighbors.nbr_count, self.period, kern,
                          params.rest_density, mu, mu * params.boundary_viscosity,
-                         self.bvisc, normals, gamma, c_coh, self.badh, beta, gravity3(params),
+                         sums.bvisc, normals, gamma, c_coh, sums.badh, beta, gravity3(params),
                          forcing.packed(params.interaction_radius, params.interaction_strength), out, pair_cache)
         if params.csf_surface_tension and params.surface_tension > 0.0:
-            # continuum surface force (physics/csf.py); the walls count as fluid in the colour (self.gb)
+            # continuum surface force (physics/csf.py); the walls count as fluid in the colour (sums.gb)
             grad_c = self.buf("csf_grad_c", state.n, 3)
-            self.curvature = self.buf("csf_curvature", state.n)
+            curvature = self.buf("csf_curvature", state.n)
             colour_gradient_pass(state.x, state.mass, params.rest_density, neighbors.nbr, neighbors.nbr_count,
-                                 self.period, kern, self.gb, grad_c)
-            self.surface_delta = self.buf("csf_delta", state.n)
+                                 self.period, kern, sums.gb, grad_c)
+            surface_delta = self.buf("csf_delta", state.n)
             curvature_pass(state.x, state.mass, params.rest_density, neighbors.nbr, neighbors.nbr_count, self.period,
-                           kern, grad_c, self.curvature, self.surface_delta)
-            force_pass(params.rest_density, grad_c, self.curvature, self.surface_delta, params.surface_tension, out)
+                           kern, grad_c, curvature, surface_delta)
+            force_pass(params.rest_density, grad_c, curvature, surface_delta, params.surface_tension, out)
 
     def finish(self, state, params, dt, rho, v_new, stats: StepStats, x_from=None, **fields) -> StepStats:
         """x_new = x_from + dt v_new (x_from: the state's positions unless given), clamp, guard;

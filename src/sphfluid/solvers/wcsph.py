@@ -48,7 +48,7 @@ from ..params import Param, declare
 from ..physics.kernels_cubic import kernel_f, kernel_w
 from ..physics.sph_passes import boundary_density_pass, gather_neighbours, neighbour_scratch
 from .base import StepStats
-from .pressure_base import ParticleSolver
+from .pressure_base import ParticleSolver, StepData
 
 TAIT_GAMMA = 7.0
 VISC_EPS = 0.01  # the 0.01 h^2 regulariser of Monaghan's Pi_ij
@@ -205,10 +205,10 @@ class WCSPH(ParticleSolver):
         """B = rho0 c_s^2 / gamma of the Tait equation (Pa)."""
         return params.rest_density * self.sound_speed(params) ** 2 / TAIT_GAMMA
 
-    def boundary_setup(self, state, params) -> None:
+    def boundary_setup(self, state, params, data: StepData) -> None:
         """Only the boundary particles' densities: the force pass reads the pairs fluid-major, so the
         boundary-major copy of their gradients (BoundaryPairs.boundary_major) is not made."""
-        boundary_density_pass(self.pairs, self.boundary, state.mass, params.rest_density, self.rho_b)
+        boundary_density_pass(self.pairs, self.boundary, state.mass, params.rest_density, data.rho_b)
 
     def extra_time_step_limit(self, state, params) -> float:
         hs = 0.5 * params.support_radius
@@ -233,24 +233,24 @@ class WCSPH(ParticleSolver):
         """
         n = state.n
         rho = self.scratch("rho", state.rho)
-        self.compute_density(state, neighbors, params, rho=rho)  # step 2
+        data = self.compute_density(state, neighbors, params, rho=rho)  # step 2
         B = self.stiffness(params)
         p = self.scratch("p", state.p)
         parallel.run(_tait_range, n, rho, params.rest_density, B, p)  # step 3
         b = self.boundary
         p_b = self.buf("p_b", b.n)
         rb = self.buf("rho_b_abs", b.n)
-        np.multiply(self.rho_b, params.rest_density, out=rb)
+        np.multiply(data.rho_b, params.rest_density, out=rb)
         parallel.run(_tait_range, b.n, rb, params.rest_density, B, p_b)
         a = self.scratch("a", state.a)
-        self.nonpressure_accelerations(state, neighbors, params, rho, state.v, forcing, a)  # step 4
+        self.nonpressure_accelerations(state, neighbors, params, rho, state.v, forcing, a, data)  # step 4
         corr = self.buf("xsph", n, self.dim)
         kern = self.kernel(params)
         pr = self.pairs
         wall = params.artificial_viscosity * params.boundary_viscosity
         parts = parallel.run(_forces_range, n, state.x, state.v, state.mass, rho, p, neighbors.nbr,
                              neighbors.nbr_count, self.period, kern.h, kern.kind, kern.w_norm,
-                             params.artificial_viscosity, self.sound_speed(params), wall, params.xsph, b.x, self.rho_b,
+                             params.artificial_viscosity, self.sound_speed(params), wall, params.xsph, b.x, data.rho_b,
                              p_b, params.rest_density, pr.fb_start, pr.fb_idx, pr.fb_g, a, corr)
         amax = math.sqrt(max(parts))
         v = self.scratch("v", state.v)
