@@ -82,8 +82,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from . import params as P
+from . import safenames, solvers
 from . import scenes as _scenes
+from .guard import UnstableSimulation
+from .params import Params
+from .scenes import loads
+from .simulation import Simulation
 from .io.formats import atomic_file, ensure_dir
 
 METRICS: dict[str, tuple[str, str]] = {
@@ -181,8 +188,6 @@ def from_dict(table: dict, source: str = "<sweep>", base_dir: Path | None = None
     for k in table:
         if k not in TOP_KEYS:
             _fail(src, k, f"unknown key; allowed: {', '.join(sorted(TOP_KEYS))}")
-    from . import safenames  # noqa: PLC0415
-
     if "name" in table:  # it names the results folder (./sweep-NAME): nothing in it may lead elsewhere
         name = table["name"]
         if not isinstance(name, str):
@@ -206,8 +211,6 @@ def from_dict(table: dict, source: str = "<sweep>", base_dir: Path | None = None
     except _scenes.SceneError as exc:
         raise SweepError(src, "scene", str(exc)) from None
     dim = scene.dim
-    from . import solvers  # noqa: PLC0415
-
     def check_solver(key: str, name: Any) -> str:
         if not isinstance(name, str) or name not in solvers.names():
             _fail(src, key, f"unknown solver {name!r}; choose one of {', '.join(solvers.names())}")
@@ -372,8 +375,7 @@ def from_dict(table: dict, source: str = "<sweep>", base_dir: Path | None = None
 
 def mean_spacing(x) -> float:
     """Mean distance from each particle to its nearest neighbour."""
-    import numpy as np  # noqa: PLC0415
-    from scipy.spatial import cKDTree  # noqa: PLC0415
+    from scipy.spatial import cKDTree  # noqa: PLC0415 - scipy: heavy, only this metric
 
     if x.shape[0] < 2:
         return math.nan
@@ -387,10 +389,6 @@ def run_case(spec: dict[str, Any]) -> dict[str, Any]:
     An UnstableSimulation is a result (stable = False, metrics of the last good
     state), not an error; any other exception propagates, so Dask can retry it.
     """
-    from .guard import UnstableSimulation  # noqa: PLC0415
-    from .params import Params  # noqa: PLC0415
-    from .scenes import loads  # noqa: PLC0415
-    from .simulation import Simulation  # noqa: PLC0415
 
     t0 = time.perf_counter()
     scene = loads(spec["scene"], source=f"<{spec['id']}>")
@@ -466,7 +464,7 @@ def _save_case(out: Path, result: dict) -> None:
 
 def _connect(scheduler, workers: int):
     """(client, cluster we own or None) for an address, a Cluster, a Client, or None (LocalCluster)."""
-    from distributed import Client, LocalCluster  # noqa: PLC0415
+    from distributed import Client, LocalCluster  # noqa: PLC0415 - dask: the sweep extra
 
     if scheduler is None:
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
@@ -492,8 +490,6 @@ def run_sweep(path, scheduler=None, workers: int = 2, out=None, quiet: bool = Fa
     """
     sweep = path if isinstance(path, Sweep) else load(path)
     if out is None:
-        from . import safenames  # noqa: PLC0415
-
         out = Path.cwd() / f"sweep-{safenames.slug(sweep.name, fallback='sweep')}"
         if not safenames.inside(out, Path.cwd()):
             raise SweepError(sweep.source, "name", f"{sweep.name!r} would put the results outside {Path.cwd()}")
@@ -515,7 +511,7 @@ def run_sweep(path, scheduler=None, workers: int = 2, out=None, quiet: bool = Fa
 
     failed: dict[str, str] = {}
     if todo:
-        from distributed import KilledWorker, as_completed  # noqa: PLC0415
+        from distributed import KilledWorker, as_completed  # noqa: PLC0415 - dask: the sweep extra
 
         client, cluster = _connect(scheduler, workers)
         try:
@@ -574,7 +570,7 @@ def _json_default(obj):
 
 def _is_client(obj) -> bool:
     try:
-        from distributed import Client  # noqa: PLC0415
+        from distributed import Client  # noqa: PLC0415 - dask: the sweep extra
     except ImportError:  # pragma: no cover
         return False
     return isinstance(obj, Client)
@@ -595,7 +591,7 @@ def _fmt(v) -> str:
 
 
 def _table(sweep: Sweep, specs, done, failed):
-    import pandas as pd  # noqa: PLC0415
+    import pandas as pd  # noqa: PLC0415 - pandas: optional, only the table
 
     rows = []
     for s in specs:
@@ -635,12 +631,11 @@ def _write_table(table, out: Path) -> None:
 def plot_metrics(table, sweep: Sweep, path: Path) -> Path:
     """One figure: a row per metric, a column per swept parameter; lines join cases that
     share the other swept values; unstable cases are marked with a cross."""
-    import matplotlib  # noqa: PLC0415
+    import matplotlib  # noqa: PLC0415 - matplotlib: optional, only the plot
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt  # noqa: PLC0415
-    import numpy as np  # noqa: PLC0415
-    from matplotlib import ticker  # noqa: PLC0415
+    import matplotlib.pyplot as plt  # noqa: PLC0415 - matplotlib: optional
+    from matplotlib import ticker  # noqa: PLC0415 - matplotlib: optional
 
     params = [p for p in sweep.swept if table[p].nunique() > 1] or list(sweep.swept)
     metrics = list(sweep.metrics)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..simulation import make_periodic
 from .helpers import CaseResult, Check, make_scene, make_simulation, pyplot, save_plot
 
 
@@ -33,7 +34,6 @@ def poiseuille_series(y, t, L, F, nu, terms=200):
 def case_poiseuille(solver="dfsph", out=Path("."), resolution=40, **kw) -> CaseResult:
     """Channel of width L = 0.1 m, nu = 0.01 m^2/s, F = 8e-3 m/s^2: u_max = 1 mm/s, Re = 0.01,
     L^2 / nu = 1 s (Morris et al.'s case scaled up 100x in length; Re and the time scale kept)."""
-    from ..physics.periodic_neighbors import make_periodic  # noqa: PLC0415
 
     res = CaseResult("poiseuille")
     L = 0.1
