@@ -68,9 +68,9 @@ from dataclasses import dataclass
 import numba as nb
 import numpy as np
 
-from .kernels import KernelCoefficients
+from .kernels.mcg03 import KernelCoefficients
+from .kernels.spline import kernel_w
 from .neighbors import NeighborGrid
-from .physics.kernels_cubic import kernel_w
 # quantity -> unit ("velocity" is a vector, the rest are scalars): declared where scenes/ can read them
 from .vocabulary import PROBE_QUANTITIES as QUANTITIES
 from .vocabulary import PROBE_UNITS as UNITS
@@ -89,7 +89,7 @@ LEVEL_FRACTION = 0.5
 #: gauge samples per particle spacing (spacing <= dx / 4)
 GAUGE_SAMPLES_PER_DX = 4
 
-POLY6 = 2  # kernel kind beside kernels_cubic.CUBIC (0) and WENDLAND (1)
+POLY6 = 2  # kernel kind beside kernels.spline.CUBIC (0) and WENDLAND (1)
 
 
 @dataclass(frozen=True)

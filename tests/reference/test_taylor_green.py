@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from sphfluid import validation as V
-from sphfluid.physics.kernels_cubic import CUBIC, SplineKernel
+from sphfluid.kernels.spline import CUBIC, SplineKernel
 from sphfluid.physics.periodic_neighbors import PeriodicNeighborGrid
 from sphfluid.physics.shifting import MAX_SHIFT, shift_pass
 from sphfluid.simulation import shift_particles

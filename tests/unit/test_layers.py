@@ -20,7 +20,7 @@ PACKAGE = ROOT / "src" / "sphfluid"
 ORDER = [
     # the vocabularies and helpers everything may use
     ["_version", "vocabulary", "indexing", "parallel", "units", "logs", "safenames", "colormaps"],
-    ["kernels", "physics.kernels_cubic", "params"],
+    ["kernels", "params"],
     ["neighbors", "state"],
     # the solids, with the reflection muller2003's integrator inlines
     ["boundary", "physics.collide"],

@@ -57,7 +57,7 @@ import numba as nb
 import numpy as np
 
 from .. import parallel
-from .kernels_cubic import kernel_f, kernel_w
+from ..kernels.spline import kernel_f, kernel_w
 from .sph_passes import wrap
 
 SHIFT_COEFFICIENT = 2.0  # A of [SLSR13], the value commonly used with their coefficient
@@ -193,7 +193,7 @@ def shift_pass(x, v, mass, nbr, nbr_count, period, lower, kern, rest_density, sp
     """One pass: shift x (and correct v) in place; the arrays of a State and a neighbour table of
     real indices (module doc for the options).
 
-    ``kern``: a SplineKernel (physics/kernels_cubic.py); ``period``: (3,) per-axis periods (0: none);
+    ``kern``: a SplineKernel (kernels/spline.py); ``period``: (3,) per-axis periods (0: none);
     ``lower``: the box's lower corner (periodic wrap); ``spacing``: the particle spacing dx;
     ``speed``: None for each particle's own speed, else one speed (m/s) for all;
     ``diffusion_number``: if given, D = diffusion_number (h/2)^2 (``coefficient``, ``speed``

@@ -166,7 +166,7 @@ class Solver:
         return ()
 
     def interpolation_kernel(self, params):
-        """The solver's own SplineKernel (physics/kernels_cubic.py) for probes and shifting, or None:
+        """The solver's own SplineKernel (kernels/spline.py) for probes and shifting, or None:
         probes then use poly6 on the support radius (muller2003's density kernel), and shifting
         refuses the solver."""
         return None

@@ -38,11 +38,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..boundary.akinci2012 import BoundaryPairs, BoundaryParticles, make_boundary
+from ..boundary.pairs import BoundaryPairs
+from ..boundary.particles import BoundaryParticles, make_boundary
+from ..boundary.search import boundary_sums
 from ..indexing import DIM_TAGS
+from ..kernels.spline import CUBIC, WENDLAND, SplineKernel, adhesion_norm, cohesion_moment, cohesion_norm
 from ..params import Param, declare
 from ..physics.csf import colour_gradient_pass, curvature_pass, force_pass
-from ..physics.kernels_cubic import CUBIC, WENDLAND, SplineKernel, adhesion_norm, cohesion_moment, cohesion_norm
 from ..physics.sph_passes import (advect_pass, boundary_density_pass, density_pass, max_speed, nonpressure_pass,
                                   normals_pass)
 from .base import InstabilityDetected, Solver, StepStats, density_errors, gravity3, guard_check
@@ -114,9 +116,9 @@ def _empty(*shape, dtype=np.float64) -> np.ndarray:
 
 @dataclass(eq=False)
 class BoundarySums:
-    """The fluid particles' sums over their boundary neighbours b (boundary/akinci2012.py
-    ``boundary_sums_range``), n the fluid particles. Written by the density pass
-    (:meth:`ParticleSolver.compute_density`; deltasph: its boundary pass); the arrays are the
+    """The fluid particles' sums over their boundary neighbours b (boundary/search.py
+    ``boundary_sums_range``), n the fluid particles. Written by the boundary pass before the
+    density pass (:meth:`ParticleSolver.compute_density`; deltasph: its own); the arrays are the
     solver's work buffers, overwritten by the next step's pass.
 
     * ``gb`` (n, 3) float64, 1/m: sum_b V_b grad W_ib (third column 0 in 2D). Read by DFSPH's
@@ -126,8 +128,8 @@ class BoundarySums:
       viscous weight. Read by the non-pressure pass.
     * ``badh`` (n, 3) float64, m^dim times the adhesion kernel's unit: sum_b V_b A(r) x_ib / r, the adhesion sum (0 without adhesion).
       Read by the non-pressure pass.
-    * ``bcount`` (n,) int32: boundary neighbours of i. Read by ``BoundaryPairs.take`` (inside
-      the density pass) to lay out the fluid-major pairs.
+    * ``bcount`` (n,) int32: boundary neighbours of i. Read by ``BoundaryPairs.take`` (at the end
+      of the boundary pass) to lay out the fluid-major pairs, and by the density pass.
     * ``ncount`` (n,) int32: fluid + boundary neighbours of i (empty in deltasph, whose pass does
       not count them). Read by DFSPH's divergence residual (the free-surface test, MIN_NEIGHBOURS).
     """
@@ -355,6 +357,11 @@ class ParticleSolver(Solver):
         kern = self.kernel(params)
         _, _, beta, c_adh = self.surface_tension_coefficients(params)
         sums = self.boundary_sum_buffers(n)
+        bsw = self.buf("bsw", n)
+        # the boundary's sums and this step's fluid-boundary pairs first (boundary/search.py): the
+        # density pass adds them
+        boundary_sums(state.x, b, self.pairs, kern, c_adh if beta > 0 else 0.0, bsw, sums.gb, sums.bvisc, sums.badh,
+                      sums.bcount)
         cache = None
         if factor:
             alpha = self.buf("alpha", n) if alpha is None else alpha
@@ -369,18 +376,16 @@ class ParticleSolver(Solver):
                 self._work["pv"] = np.zeros(cap, dtype=np.float32)
             pidx, pf, pv = self._work["pidx"], self._work["pf"], self._work["pv"]
             density_pass(state.x, state.mass, neighbors.nbr, neighbors.nbr_count, self.period, kern,
-                         params.rest_density, b, self.pairs, c_adh if beta > 0 else 0.0, rho, sums.gb, sums.bvisc,
-                         sums.badh, sums.bcount, sums.ncount, self.buf("bsw", n), alpha, pair_start,
-                         pidx, pf, 0.1 * self.lattice_gradient_sum(params), pv)
+                         params.rest_density, rho, sums.gb, sums.bcount, sums.ncount, bsw, alpha, pair_start, pidx,
+                         pf, 0.1 * self.lattice_gradient_sum(params), pv)
             # the viscous pair weights hold for these positions (until the state's step changes)
             cache = PairCache(pair_start, pidx, pf, pv, state.x, state.step)
         else:
             alpha = None
             density_pass(state.x, state.mass, neighbors.nbr, neighbors.nbr_count, self.period, kern,
-                         params.rest_density, b, self.pairs, c_adh if beta > 0 else 0.0, rho, sums.gb, sums.bvisc,
-                         sums.badh, sums.bcount, sums.ncount, self.buf("bsw", n))
-        # the boundary particles' own densities (their pressure, boundary/akinci2012.py); the pairs
-        # were recorded by the density pass
+                         params.rest_density, rho, sums.gb, sums.bcount, sums.ncount, bsw)
+        # the boundary particles' own densities (their pressure, boundary/particles.py); the pairs
+        # were recorded by the boundary pass
         data = StepData(sums, self.buf("rho_b", b.n), alpha, cache)
         self.step_data = data
         self.boundary_setup(state, params, data)

@@ -76,8 +76,8 @@ from pathlib import Path
 import numba as nb
 import numpy as np
 
+from ..kernels.spline import kernel_w
 from ..params import reads
-from ..physics.kernels_cubic import kernel_w
 from .helpers import CaseResult, Check, make_scene, make_simulation, pyplot, save_plot
 
 RE = 100.0
