@@ -144,6 +144,29 @@ def test_diffusion_vanishes_for_hydrostatic_density(dim):
     assert np.abs(corrected).max() <= 1e-9 * np.abs(plain).max()
 
 
+def test_wall_diffusion_keeps_the_hydrostatic_state_at_walls():
+    """The density diffusion against the wall's extrapolated density (module doc): in the solver's own
+    hydrostatic state (rho from the Tait equation of the linear pressure) what is left of the diffusion
+    is the residual of the first-order rho^H; with the wall term it is as small beside the walls as
+    inside (measured 0.28 against 0.21 kg/m^3/s), without it the stencil is one-sided there and the
+    residual does not cancel (2.4: a drift of the near-wall density). Bound: twice the interior's."""
+    dx = 0.02
+    sim = sphfluid.Simulation(scene(2, [0.4, 0.6], [0.0, 0.0], [0.4, 0.3], particle_spacing=dx, viscosity=0.0,
+                                    expected_max_speed=2.0))
+    s, pr, sol = sim.state, sim.params, sim.solver
+    s.v[:] = 0.0
+    s.rho[:], _ = hydrostatic_density(s.x, dx, pr.gravity, pr.rest_density, sol.stiffness(pr))
+    a = np.zeros_like(s.x)
+    rate = np.zeros(s.n)
+    sol.accelerations(s, sim.grid, pr, Forcing(), a, rate)
+    h = pr.support_radius
+    deep = s.x[:, 1] < 0.3 - h  # the free surface's own diffusion is not the subject
+    wall = (s.x[:, 1] < h) | (s.x[:, 0] < h) | (s.x[:, 0] > 0.4 - h)
+    inner = np.abs(rate[deep & ~wall]).max()
+    assert 0.0 < inner < 1.0  # kg/m^3/s: the expansion's residual, not a diffusing gradient
+    assert np.abs(rate[deep & wall]).max() <= 2.0 * inner
+
+
 def test_adami_wall_pressure():
     """[AHA12] eq. (27): a linear hydrostatic field of uniform density extrapolates exactly,
     p_b = rho0 g (H - y_b), at the floor and the side walls; and random fields match the formula in NumPy."""

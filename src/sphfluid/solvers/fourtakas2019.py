@@ -44,6 +44,7 @@ Continuity with density diffusion (the delta-term of [MC09], as [AC10] write it;
 
     D rho_i / Dt = sum_j m_j v_ij . grad W_ij + sum_b psi_b v_i . grad W_ib
                    + 2 delta h_s c0 sum_j V_j (rho_ji - rho^H_ji) (x_ji . grad W_ij) / |x_ij|^2
+                   + 2 delta h_s c0 sum_b V_b (rho_bi - rho^H_bi) (x_bi . grad W_ib) / |x_ib|^2
 
 with V_j = m_j / rho_j, rho_ji = rho_j - rho_i, delta = 0.1 ([MC09], [AC10], [F19]), and the
 hydrostatic density difference of [F19]
@@ -55,8 +56,19 @@ differ by (6/49) eps^2 rho0 with eps = 7 g r / c0^2 <= 3e-4 for r <= h in the da
 (c0 = 20 sqrt(g H), h = H / 30), nine orders below rho0. The correction makes the term vanish
 where the density is the hydrostatic one (tests/invariants/test_deltasph.py): Molteni & Colagrossi's
 plain term diffuses the hydrostatic density gradient itself, and a tank at rest drifts
-([F19]; [AC10] instead renormalise the gradient). The diffusion acts between fluid
-particles only: the wall densities follow from the extrapolated pressure.
+([F19]; [AC10] instead renormalise the gradient).
+
+The diffusion acts against the walls as well, the boundary particle b taking the density
+rho_b of its extrapolated pressure ([AHA12] eq. (28), below), as for a fluid neighbour (the
+"full" form of [F19]'s term, DualSPHysics' DensityDT = 3 option; its DensityDT = 2 keeps the
+fluid pairs only). Why: with fluid pairs only, the stencil of a particle beside a wall is
+one-sided, and what the first-order rho^H leaves of the hydrostatic density (O(g d / c0^2)
+relative) does not cancel: in a tank at rest the density rate beside the walls was 2.4 against
+0.21 kg/m^3/s inside, with the wall term 0.28 (tests/invariants/test_deltasph.py). In the
+Lobovsky case the wall pressure's fluctuation fell from 12.5 / 12.1 % to 11.7 / 11.1 % at sensors
+1 / 3 and the plateaus came closer to the experiment (docs/solvers/deltasph.md). The term does
+not conserve the fluid's sum of V_i rho_i (the walls are a density reservoir); the masses, which
+are what the solver conserves, are untouched.
 
 Momentum (the symmetric pressure force and Monaghan's artificial viscosity Pi_ij of [M92];
 the laminar viscosity of [MFZ97] eq. (8)):
@@ -303,6 +315,13 @@ def _forces_range(x, v, mass, rho, p, nbr, nbr_count, period, h, kind, kw, c0, a
             # continuity against the wall at rest: psi_b v_i . grad W_ib, psi_b grad W_ib = rho0 fb_g
             dr += rho0 * (vi0 * gq0 + vi1 * gq1 + vi2 * gq2)
             rb = rho_b[b]
+            # diffusion towards the wall's extrapolated density less the hydrostatic difference [F19]
+            # (module doc): V_b f_ib = (V_b grad W_ib . x_ib) / r^2
+            e0 = xi0 - bx[b, 0]
+            e1 = xi1 - bx[b, 1]
+            e2 = xi2 - bx[b, 2] if dim == 3 else 0.0
+            vfb = (gq0 * e0 + gq1 * e1 + gq2 * e2) / (e0 * e0 + e1 * e1 + e2 * e2 + TINY)
+            dr -= c_dd * vfb * (rb - rhoi + c_h * (g0 * e0 + g1 * e1 + g2 * e2))
             s = pri + p_b[b] / (rb * rb)
             if wall_alpha > 0.0:
                 d0 = xi0 - bx[b, 0]
