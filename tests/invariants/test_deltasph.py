@@ -16,7 +16,7 @@ import pytest
 
 import sphfluid
 from sphfluid import parallel
-from sphfluid.physics.periodic_neighbors import make_periodic
+from sphfluid.simulation import make_periodic
 from sphfluid.scenes import from_dict
 from sphfluid.solvers.base import Forcing
 from sphfluid.solvers.fourtakas2019 import TAIT_GAMMA, _adami_range, hydrostatic_density
@@ -106,7 +106,7 @@ def test_pair_sums_match_numpy(dim):
     a = np.zeros_like(s.x)
     drho = np.zeros(s.n)
     p, _ = sol.accelerations(s, sim.grid, pr, Forcing(), a, drho)
-    assert sol.bcount.max() == 0  # no wall within reach: fluid pairs only
+    assert sol.step_data.sums.bcount.max() == 0  # no wall within reach: fluid pairs only
     c0 = sol.sound_speed(pr)
     B = pr.rest_density * c0 ** 2 / TAIT_GAMMA
     np.testing.assert_allclose(p, np.maximum(B * ((s.rho / pr.rest_density) ** 7 - 1), 0.0), rtol=1e-12, atol=1e-9)
@@ -278,8 +278,8 @@ def test_hydrostatic_start_density():
 def test_lobovsky_figures_of_the_experiment():
     """The case's fluctuation and impact definitions applied to the experiment's raw record give the
     reference README's figures (computed independently when the data were collected)."""
-    from sphfluid.validate import read_reference
-    from sphfluid.validate_lobovsky import first_rise, fluctuation, window_mean
+    from sphfluid.validation import read_reference
+    from sphfluid.validation.lobovsky import first_rise, fluctuation, window_mean
 
     d = read_reference("dam_break_lobovsky2014_H300_pressure.csv")
     T = d["T"]
@@ -292,7 +292,7 @@ def test_lobovsky_figures_of_the_experiment():
 def test_level_rms_is_a_time_average():
     """level_rms integrates over the simulation's samples: a constant offset gives itself, and a spike of
     one step out of N weighs 1/N (not the weight of the nearest experimental sample)."""
-    from sphfluid.validate_lobovsky import level_rms
+    from sphfluid.validation.lobovsky import level_rms
 
     T_exp = np.linspace(0.0, 6.0, 61)
     h_exp = 0.1 + 0.02 * T_exp
