@@ -65,8 +65,9 @@ fluid pairs only). Why: with fluid pairs only, the stencil of a particle beside 
 one-sided, and what the first-order rho^H leaves of the hydrostatic density (O(g d / c0^2)
 relative) does not cancel: in a tank at rest the density rate beside the walls was 2.4 against
 0.21 kg/m^3/s inside, with the wall term 0.28 (tests/invariants/test_deltasph.py). In the
-Lobovsky case the wall pressure's fluctuation fell from 12.5 / 12.1 % to 11.0 / 10.7 % at sensors
-1 / 3 and the plateaus came closer to the experiment (docs/solvers/deltasph.md). The term does
+Lobovsky case the wall pressure's fluctuation at sensors 1 / 3 went from 12.5 / 12.1 % to
+11.0 / 10.7 % at H/dx = 60 but from 13.6 / 13.3 % to 16.9 / 16.2 % at 120: the term is kept for
+the walls' hydrostatic consistency, not for the ringing (docs/solvers/deltasph.md). The term does
 not conserve the fluid's sum of V_i rho_i (the walls are a density reservoir); the masses, which
 are what the solver conserves, are untouched.
 
