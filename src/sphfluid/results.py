@@ -98,15 +98,22 @@ def _units(names, dim: int, stored: dict[str, str] | None = None) -> dict[str, s
 
 # --- one reader per format: index the frames (cheap), read one on demand ---------------------------
 
-class _NpzFrames:
-    format = "npz"
+class _FilePerFrame:
+    """A format that writes one file per frame, ``run_dir / subdir / frame_NNNNN.suffix``."""
+
+    subdir = suffix = ""
 
     def __init__(self, run_dir: Path, dim_hint: int | None):
-        self.files = sorted((run_dir / "frames").glob("frame_*.npz"))
+        self.files = sorted((run_dir / self.subdir).glob(f"frame_*.{self.suffix}"))
         self.dim_hint = dim_hint
 
     def __len__(self) -> int:
         return len(self.files)
+
+
+class _NpzFrames(_FilePerFrame):
+    format = suffix = "npz"
+    subdir = "frames"
 
     def read(self, k: int) -> Frame:
         path = self.files[k]
@@ -199,16 +206,9 @@ class _VtkFrames:
         return Frame(index, float(time), None, dim, fields, _units(fields, dim), path, self.format)
 
 
-class _PlyFrames:
-    format = "ply"
+class _PlyFrames(_FilePerFrame):
+    format = suffix = subdir = "ply"
     _COLOUR = ("red", "green", "blue")
-
-    def __init__(self, run_dir: Path, dim_hint: int | None):
-        self.files = sorted((run_dir / "ply").glob("frame_*.ply"))
-        self.dim_hint = dim_hint
-
-    def __len__(self) -> int:
-        return len(self.files)
 
     def read(self, k: int) -> Frame:
         from plyfile import PlyData  # noqa: PLC0415 - plyfile: the ply extra
