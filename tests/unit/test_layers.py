@@ -29,7 +29,7 @@ ORDER = [
     ["scenes"],
     ["guard", "overlap", "monitor", "preflight", "probes", "simulation"],
     ["io"],
-    ["validate", "validation", "bench", "sweep", "results", "notebook"],
+    ["validation", "bench", "sweep", "results", "notebook"],
     ["viewer"],
     ["cli", "__main__", ""],  # "": the package's own __init__, the public facade
 ]
@@ -44,11 +44,8 @@ def layer_of(module: str) -> int:
     parts = module.split(".") if module else []
     for n in range(len(parts), -1, -1):
         prefix = ".".join(parts[:n])
-        # validate_droplet etc.: modules named after their package-to-be
         if prefix in LAYERS:
             return LAYERS[prefix]
-        if n == 1 and parts[0].split("_")[0] in LAYERS:
-            return LAYERS[parts[0].split("_")[0]]
     raise AssertionError(f"module {module!r} has no layer: add it to ORDER in {__file__}")
 
 

@@ -26,7 +26,7 @@ References
 
 h is the support radius (2 dx by default), h_s = h / 2 the smoothing length of the cubic
 spline; W_ij = W(x_i - x_j), grad W_ij = f(r) x_ij with f = W'(r) / r; j runs over fluid
-neighbours, b over boundary particles (boundary/akinci2012.py) with volume V_b and mass
+neighbours, b over boundary particles (boundary/particles.py) with volume V_b and mass
 psi_b = rho0 V_b.
 
 Equation of state (Tait, [M92], [AC10], in the form of [F19]):
@@ -275,7 +275,7 @@ def _forces_range(x, v, mass, rho, p, nbr, nbr_count, period, h, kind, kw, c0, a
             r = math.sqrt(r2)
             rhoj = brho[t]
             mj = bm[t]
-            # one division for 1/r, 1/rho_j, 1/(rho_i + rho_j) and the two regularised 1/r^2 (kernels_cubic.py)
+            # one division for 1/r, 1/rho_j, 1/(rho_i + rho_j) and the two regularised 1/r^2 (kernels/spline.py)
             sr = rhoi + rhoj
             ra = r2 + av_eps2
             rm = r2 + mu_eps2
