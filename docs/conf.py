@@ -3,6 +3,8 @@
     python -m sphinx -W --keep-going -b html docs docs/_build/html
 """
 
+import logging
+import os
 import sys
 from pathlib import Path
 
@@ -13,7 +15,10 @@ sys.path.insert(0, str(DOCS / "_ext"))
 project = "sphfluid"
 author = "the sphfluid developers"
 copyright = "the sphfluid developers, MIT licence"
-release = version = "0.1.0"
+sys.path.insert(0, str(DOCS.parent / "src" / "sphfluid"))
+from _version import __version__  # noqa: E402 - the one place the version is written
+
+release = version = __version__
 
 extensions = [
     "myst_parser",
@@ -21,11 +26,26 @@ extensions = [
     "sphinx.ext.napoleon",
     "sphinx.ext.mathjax",
     "benchtables",  # docs/_ext/benchtables.py: benchmarks/*.json as tables
+    "sphinx_gallery.gen_gallery",  # examples/*.py, run at build time: the gallery
 ]
+
+
+# the examples' log lines are not what the gallery shows: their printed results are
+logging.getLogger("sphfluid").setLevel(logging.WARNING)
+os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "warning")  # read when the sweep imports distributed
+
+sphinx_gallery_conf = {
+    "examples_dirs": str(DOCS.parent / "examples"),
+    "gallery_dirs": "gallery",
+    "filename_pattern": r"\.py$",  # run every example, not only plot_*.py
+    "reset_argv": "gallery_argv.example_argv",  # docs/_ext/gallery_argv.py
+    "download_all_examples": False,
+    "remove_config_comments": True,
+}
 
 source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 root_doc = "index"
-exclude_patterns = ["_build", "_ext", "Thumbs.db", ".DS_Store"]
+exclude_patterns = ["_build", "_ext", "Thumbs.db", ".DS_Store", "gallery/*.py", "gallery/*.ipynb"]
 
 myst_enable_extensions = ["dollarmath", "colon_fence", "deflist"]
 myst_heading_anchors = 3

@@ -1,4 +1,6 @@
-"""What a notebook cell does, as a script: simulate a drop falling into a pool and animate it.
+"""What a notebook cell does, as a script: simulate a drop falling into a pool and animate it
+==========================================================================================
+
 
     python examples/animate_drop.py [--out DIR]
 
@@ -18,7 +20,7 @@ from sphfluid.notebook import animate
 
 
 def main(argv=None) -> Path:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="example-output", help="folder for drop.html")
     ap.add_argument("--until", type=float, default=0.6, help="simulated seconds (default 0.6)")
     args = ap.parse_args(argv)

@@ -1,4 +1,6 @@
-"""A dam break with a pressure probe on the far wall, and the run read back with load_run.
+"""A dam break with a pressure probe on the far wall, and the run read back with load_run
+======================================================================================
+
 
     python examples/dam_break_probe.py [--out DIR]
 
@@ -27,7 +29,7 @@ PROBE = np.array([1.6, 0.05])  # m: on the right wall (x = 1.6 m), 5 cm above th
 
 
 def main(argv=None) -> Path:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="example-output", help="folder for the run and the plot")
     ap.add_argument("--time", type=float, default=1.0, help="simulated seconds (default 1)")
     args = ap.parse_args(argv)

@@ -1,4 +1,6 @@
 """The thesis' sensitivity study, as a small sweep: how muller2003's pressure constant k and rest
+==============================================================================================
+
 density rho0 set the spacing a tank of fluid settles to.
 
     python examples/muller2003_sensitivity.py [--out DIR] [--workers 2]
@@ -22,11 +24,12 @@ from pathlib import Path
 
 from sphfluid import sweep
 
-HERE = Path(__file__).resolve().parent
+# this folder (the sphinx-gallery build runs the script from here without setting __file__)
+HERE = Path(globals().get("__file__", "muller2003_sensitivity.py")).resolve().parent
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--out", default="example-output/muller2003-sensitivity", help="results folder")
     ap.add_argument("--workers", type=int, default=2, help="Dask worker processes (default 2)")
     ap.add_argument("--time", type=float, default=1.0, help="simulated seconds per case (default 1)")
