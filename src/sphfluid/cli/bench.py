@@ -10,7 +10,7 @@ from .common import EXIT_OK, CliError, particle_count, positive_float
 HELP = "throughput, compile-time and neighbour-search benchmarks"
 DESCRIPTION = ("Measure particle-steps/s of muller2003 on the dam break, linear cost, JIT compile times and "
                "all-pairs vs grid neighbour search. Targets and PASS/FAIL are printed; the exit code is 0 unless "
-               "the benchmark fails to run. benchmarks/README.md explains every figure.")
+               "the benchmark fails to run. The manual's benchmarks page (docs/developer/benchmarks.md) explains every figure.")
 
 
 def add_arguments(bench: argparse.ArgumentParser) -> None:
