@@ -45,10 +45,11 @@ def machine_line(m: dict) -> str:
 def render_results(name: str, d: dict) -> str:
     """Markdown (MyST) for one results file."""
     out = [f"### `{name}`", "", machine_line(d.get("machine", {})), ""]
-    out.append(f"Scene `{d.get('scene', '?')}`, solver `{d.get('solver', '?')}`, h = "
-               f"{d.get('smoothing_ratio', '?')} dx, {d.get('dtype', '?')}"
-               + (", `--quick` (indicative only)" if d.get("quick") else "") + ".")
-    out.append("")
+    if "solver" in d:  # the throughput benchmark's settings (bench --solvers files say theirs below)
+        out.append(f"Scene `{d.get('scene', '?')}`, solver `{d['solver']}`, h = "
+                   f"{d.get('smoothing_ratio', '?')} dx, {d.get('dtype', '?')}"
+                   + (", `--quick` (indicative only)" if d.get("quick") else "") + ".")
+        out.append("")
     if d.get("throughput"):
         rows = [[f"{r['dim']}D", f"{r['particles']:,}", f"{r['time_step']:.3g} s",
                  f"{r['particle_steps_per_second']:.3g}", ", ".join(f"{w:.3g}" for w in r.get("windows", [])),
@@ -75,6 +76,17 @@ def render_results(name: str, d: dict) -> str:
         if rows:
             out += ["Start-up (import, scene, first step; interpreter start excluded):", "",
                     _table(["figure", "time", "target", ""], rows), ""]
+    if d.get("solvers") and "ratio" in d["solvers"][0]:
+        rows = [[f"{r['dim']}D", f"`{r['solver']}`", f"{r['particles']:,}", f"{r['particle_steps_per_second']:.3g}",
+                 f"{r['ratio']:.2f}", f"{r['particle_seconds_per_second']:.0f}"] for r in d["solvers"]]
+        out += ["Solvers side by side on the same dam break (each with its own defaults; no target):", "",
+                _table(["dim", "solver", "particles", "particle-steps/s", "vs muller2003", "particle-s/s"], rows), ""]
+    if d.get("solver_runs"):
+        rows = [[f"`{r['solver']}`", f"{r['particles']:,}", f"{r['simulated']:.3g} s", f"{r['wall']:.3g} s",
+                 str(r["steps"]), f"{1e3 * r['mean_dt']:.3g} ms", f"{r['throughput']:.0f}"] for r in d["solver_runs"]]
+        out += [f"{d.get('span_scene', 'The 3D dam-break scene')} (`sphfluid bench --solvers`), "
+                "particle-simulated-seconds per wall second:", "",
+                _table(["solver", "particles", "simulated", "wall", "steps", "mean dt", "particle-s/s"], rows), ""]
     if d.get("scaling"):
         rows = [[f"{r['particles']:,}", f"{1e3 * r['all_pairs_seconds']:.3g} ms", f"{1e3 * r['grid_seconds']:.3g} ms",
                  f"{r['speedup']:.0f}x", str(r.get("mismatched_particles", 0))] for r in d["scaling"]]

@@ -87,4 +87,6 @@ def test_benchmarks_page_renders_every_results_file_with_its_machine():
         assert f"{d['machine']['cpus']} cores" in text and f"Numba {d['machine']['numba']}" in text
         for row in d.get("throughput", []):
             assert f"{row['particles']:,}" in text
+        for row in d.get("solvers", []) + d.get("solver_runs", []):  # side by side; bench --solvers
+            assert f"`{row['solver']}`" in text
     assert (DOCS / "developer" / "benchmarks.md").read_text().count(benchtables.MARKER) == 1

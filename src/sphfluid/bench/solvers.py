@@ -31,6 +31,8 @@ from .. import parallel
 from ..scenes import from_dict
 
 TANK = (4.0, 1.5, 3.0)
+#: the scene in a line, for the results files (``sphfluid bench --solvers --json``)
+SCENE_TITLE = "3D dam break: a 1 m cube of water in a 4 x 1.5 x 3 m tank"
 #: the side-by-side measurement that replaced the former target (particle-simulated-seconds per wall second,
 #: the whole 1 s of this scene, the same machine)
 SIDE_BY_SIDE = ("no target: over the whole 1 s of this scene side by side, the C++ DFSPH (SPlisHSPlasH) ran "
@@ -47,7 +49,7 @@ def dam_break_scene(solver: str = "dfsph", spacing: float = 0.025, **parameters)
         "domain": {"lower": [0.0, 0.0, 0.0], "upper": list(TANK)},
         "fluid": [{"shape": "box", "lower": [0.0, 0.0, 1.0], "upper": [1.0, 1.0, 2.0]}],
         "parameters": params,
-    }, source="bench_solvers")
+    }, source="bench.solvers")
 
 
 @dataclass

@@ -38,16 +38,27 @@ def run(args: argparse.Namespace) -> int:
             raise CliError("--solvers", unknown[0], f"unknown solver; choose from {', '.join(_solvers.names())}")
         from ..bench import solvers as _bench_solvers  # noqa: PLC0415 - heavy, and only this command needs it
 
-        _bench_solvers.report(args.solvers, args.span)
+        results = _bench_solvers.report(args.solvers, args.span)
+        if args.json:
+            from ..bench import throughput as _throughput  # noqa: PLC0415
+
+            figures = {"machine": _throughput.machine(), "scene": "3D dam break (bench --solvers)",
+                       "span_scene": _bench_solvers.SCENE_TITLE, "span": args.span,
+                       "solver_runs": [r.as_dict() for r in results]}
+            _write_json(_throughput, figures, args.json)
         return EXIT_OK
     from ..bench import throughput as _throughput  # noqa: PLC0415
 
     dims = (args.dim,) if args.dim else (2, 3)
     results = _throughput.run_all(quick=args.quick, dims=dims, sizes=args.sizes, report=print, repeats=args.repeats)
     if args.json:
-        try:
-            _throughput.write_json(results, args.json)
-        except OSError as exc:
-            raise CliError(args.json, "--json", f"cannot write: {exc.strerror or exc}") from None
-        print(f"figures written to {args.json}")
+        _write_json(_throughput, results, args.json)
     return EXIT_OK
+
+
+def _write_json(throughput, figures: dict, path: str) -> None:
+    try:
+        throughput.write_json(figures, path)
+    except OSError as exc:
+        raise CliError(path, "--json", f"cannot write: {exc.strerror or exc}") from None
+    print(f"figures written to {path}")
