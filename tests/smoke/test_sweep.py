@@ -153,7 +153,10 @@ def _kill_a_busy_worker(address: str, killed: dict, stop: threading.Event) -> No
         while not stop.is_set():
             busy = [w for w, keys in c.processing().items() if any("sphfluid-case" in str(k) for k in keys)]
             if busy:
-                time.sleep(0.5)  # let it get into the case
+                # kill it inside the case: a case here takes 0.6-0.9 s (20000 steps of 2D muller2003 at
+                # dx = 5 cm; 0.18 s per 6000 measured on an idle machine), so the worker cannot finish it
+                # first (a 0.5 s wait with 2000-step cases let it, and the assertion below then failed)
+                time.sleep(0.05)
                 w = busy[0]
                 os.kill(pids[w], signal.SIGKILL)
                 killed["pid"] = pids[w]
@@ -162,7 +165,7 @@ def _kill_a_busy_worker(address: str, killed: dict, stop: threading.Event) -> No
 
 
 def test_sweep_survives_a_killed_worker(tmp_path, cluster):
-    p = sweep_file(tmp_path, BASE.format(steps=2000, k="[300.0, 600.0, 1000.0, 2000.0]"))
+    p = sweep_file(tmp_path, BASE.format(steps=20000, k="[300.0, 600.0, 1000.0, 2000.0]"))
     killed, stop = {}, threading.Event()
     t = threading.Thread(target=_kill_a_busy_worker, args=(cluster.scheduler_address, killed, stop), daemon=True)
     t.start()
