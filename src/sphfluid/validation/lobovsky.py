@@ -160,7 +160,7 @@ def case_lobovsky(solver="deltasph", out=Path("."), resolution=60, compare_dfsph
     for k in range(4):
         rms = level_rms(T, L[:, k], exp_h["T"], exp_h[hcols[k]])
         res.checks.append(Check(f"water level H{k + 1} (x = {GAUGE_X[k]} m): RMS error of h/H, T <= 5.5", rms, 0.03,
-                                "the brief's bound (gauge scatter between repeats is of this order)"))
+                                "acceptance target (gauge scatter between repeats is of this order)"))
     valid = np.flatnonzero(np.isfinite(P[:, 0]))
     if valid.shape[0]:
         res.notes.append(f"sensor 1 reads the fluid from T = {T[valid[0]]:.3f} on (before: NaN, the probe's fluid "
