@@ -75,7 +75,7 @@ def scene_template(scene: S.Scene, title: str = "") -> str:
            "# Every key with its meaning; SI units. Save it, edit it, run it:",
            f"#   sphfluid scenes --show {scene.name} --dim {dim} > my-scene.toml",
            "#   sphfluid run my-scene.toml",
-           "# The README's scene section lists every shape and key.",
+           "# Every shape and key: the manual's scene pages (docs/guide/scenes.md, docs/reference/scene-keys.md).",
            ""]
     for key in ("name", "description", "dimension", "solver", "end_time"):
         out.append(_line(key, d.pop(key), S.TOP_KEY_DOCS[key]))
