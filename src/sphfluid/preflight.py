@@ -21,7 +21,8 @@ tests/test_preflight.py):
   arrays (cell id, slot, a sorted copy of x), and the solver's buffers
   (:data:`SOLVER_BYTES`: scratch x/v/a, solver fields, the pair caches, which scale with
   the neighbour count, so with (h/dx)^dim);
-* boundary particles (wcsph, pcisph, dfsph: Akinci et al. 2012): 2.2 layers of spacing dx
+* boundary particles (wcsph, pcisph, dfsph, deltasph: Akinci et al. 2012): 2.2 layers of spacing dx
+  for every two the sampler lays (ceil(h / dx): 2 at h = 2 dx, 3 for deltasph's 3 dx)
   over the walls' and obstacles' surfaces (the sampler's layers and edges, measured), each
   :data:`BOUNDARY_BYTES`;
 * the neighbour grid's cells (int64 per cell of size h over the domain, ghost layer included);
@@ -56,7 +57,8 @@ SOLVER_BYTES = {
 DEFAULT_SOLVER_BYTES = {2: 560, 3: 1700}
 #: bytes per boundary particle (positions, volumes, normals, its grid and candidate lists)
 BOUNDARY_BYTES = 400
-#: boundary particles per dx^(dim-1) of wall surface (two lattice layers plus edges and corners)
+#: boundary particles per dx^(dim-1) of wall surface for two sampled layers (h = 2 dx), edges and corners
+#: included; the estimate scales it by the ceil(h / dx) layers the sampler lays
 BOUNDARY_LAYERS = 2.2
 #: solvers without boundary particles (the thesis' model reflects particles at the walls)
 NO_BOUNDARY_PARTICLES = ("muller2003",)
@@ -304,7 +306,10 @@ def estimate(scene, params=None, formats=None, end_time: float | None = None, st
     state = 8 * (3 * dim + 3) + 8
     grid = 4 * width + 4 + 8 + 8 + 8 * dim
     per_particle = state + grid + solver_bytes
-    nb = 0 if solver in NO_BOUNDARY_PARTICLES else int(BOUNDARY_LAYERS * _surface(scene) / dx ** (dim - 1))
+    # the sampler lays ceil(h / dx) layers (boundary/particles.make_boundary); BOUNDARY_LAYERS is for two
+    sampled_layers = max(1, math.ceil(h / dx - 1e-9))
+    nb = 0 if solver in NO_BOUNDARY_PARTICLES else int(BOUNDARY_LAYERS * sampled_layers / 2.0 * _surface(scene)
+                                                       / dx ** (dim - 1))
     cells = 1
     for a, b in zip(scene.domain_lower, scene.domain_upper):
         cells *= int(math.ceil((b - a) / h)) + 2

@@ -231,3 +231,15 @@ def test_the_per_particle_table_matches_what_a_built_simulation_holds(solver, di
     # the table was counted this way (two sizes per dimension, the larger figure kept); the
     # grid's per-cell arrays are in the held sum too, hence the allowance below the model
     assert 0.8 < fluid / est.bytes_per_particle < 1.1, (fluid, est.bytes_per_particle)
+
+
+@pytest.mark.parametrize("dim", (2, 3))
+@pytest.mark.parametrize("solver", ("dfsph", "deltasph"))
+def test_boundary_count_follows_the_sampled_layers(solver, dim):
+    """The boundary estimate scales with the ceil(h / dx) layers the sampler lays (2 at dfsph's h = 2 dx,
+    3 at deltasph's 3 dx): within 15 % of the built boundary, the spread of the edge and corner
+    particles the per-area figure averages over (BOUNDARY_LAYERS, measured on the library scenes)."""
+    scene = scenes.load("dam-break", dim)
+    sim = Simulation.from_scene(scene, solver=solver)
+    est = preflight.estimate(scene, sim.params, available=None)
+    assert est.boundary_particles == pytest.approx(sim.solver.boundary.n, rel=0.15)
