@@ -270,7 +270,7 @@ def shift_particles(sim: Simulation, dt: float | None = None, *, iterations: int
     solver, state, params = sim.solver, sim.state, sim.params
     kern = solver.interpolation_kernel(params)
     if kern is None:
-        raise ValueError(f"solver {sim.solver_name!r}: shifting needs a boundary-particle solver (wcsph, pcisph, dfsph)")
+        raise ValueError(f"solver {sim.solver_name!r}: shifting needs a boundary-particle solver (wcsph, pcisph, dfsph, deltasph)")
     if dt is None:
         if sim.last_stats is None:
             raise ValueError("shift_particles: no step taken yet; pass dt")

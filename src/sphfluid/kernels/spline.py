@@ -1,4 +1,4 @@
-"""The smoothing kernels of the pressure-solver family (wcsph, pcisph, dfsph), 2D and 3D.
+"""The smoothing kernels of the pressure-solver family (wcsph, pcisph, dfsph, deltasph), 2D and 3D.
 
 All kernels here take the *support radius* h (W = 0 for r >= h), the convention of
 SPlisHSPlasH and of this project's ``params.support_radius``; q = r / h.
