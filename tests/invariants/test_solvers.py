@@ -196,7 +196,7 @@ def test_boundary_candidate_lists_hold_every_neighbour_of_any_position(dim, list
     rec_idx, rec_w, rec_g = np.zeros(cap, dtype=np.int32), np.zeros(cap), np.zeros((cap, dim))
     sw, gb, bvisc, badh = np.zeros(n), np.zeros((n, 3)), np.zeros(n), np.zeros((n, 3))
     bcount = np.zeros(n, dtype=np.int32)
-    written = boundary_sums_range(x, *b.args(), h, CUBIC, kern.w_norm, 0.0, b.max_candidates, rec_idx, rec_w,
+    written = boundary_sums_range(x, b.arrays, h, CUBIC, kern.w_norm, 0.0, b.max_candidates, rec_idx, rec_w,
                                   rec_g, cap, sw, gb, bvisc, badh, bcount, 0, 0, n)
     assert written == bcount.sum() <= cap
     cell = np.clip(((x - b.origin[:dim]) * b.fine_inv).astype(np.int64), 0, b.fine_dims[:dim] - 1)

@@ -60,6 +60,7 @@ solves and PCISPH and WCSPH use the radial gradient ``fb_g``.
 from __future__ import annotations
 
 import math
+from collections import namedtuple
 from dataclasses import dataclass, field
 
 import numba as nb
@@ -69,6 +70,14 @@ from .. import parallel
 from ..kernels.spline import SplineKernel, kernel_w
 from .sampling import KEEP, periodic_images, sample_geometry
 from .search import fine_candidates
+
+
+# The static arrays the Numba passes read (search.boundary_sums_range), as ONE argument: named, so a pass
+# unpacks them by name and no caller has to match a positional order. A namedtuple, not a tuple: Numba
+# types it field by field, so neither compile time nor speed changes (docs/developer/performance.md).
+BoundaryArrays = namedtuple("BoundaryArrays", ["x", "volume", "normal", "depth", "origin", "inv_cell", "dims",
+                                               "strides", "cell_start", "near", "fine_inv", "fine_dims",
+                                               "fine_start", "fine_idx", "fine_coarse"])
 
 
 @dataclass
@@ -152,11 +161,13 @@ class BoundaryParticles:
             self._near = np.ascontiguousarray(near.reshape(-1), dtype=np.uint8)
         return self._near
 
-    def args(self):
-        """The arrays the Numba passes take, in search.boundary_sums_range' order."""
-        return (self.x, self.volume, self.normal, self.depth, self.origin, self.inv_cell, self.dims, self.strides,
-                self.cell_start, self.near, self.fine_inv, self.fine_dims, self.fine_start, self.fine_idx,
-                self.fine_coarse)
+    @property
+    def arrays(self) -> BoundaryArrays:
+        """The static arrays as one :data:`BoundaryArrays` argument for the Numba passes; made on each access
+        (a few microseconds), so it always holds the current fields (search.fine_candidates sets some late)."""
+        return BoundaryArrays(self.x, self.volume, self.normal, self.depth, self.origin, self.inv_cell, self.dims,
+                              self.strides, self.cell_start, self.near, self.fine_inv, self.fine_dims,
+                              self.fine_start, self.fine_idx, self.fine_coarse)
 
 
 # --- static grid and volumes ----------------------------------------------------------------

@@ -125,9 +125,8 @@ def _fine_lists(bx, origin, inv, dims, strides, coarse, h, start, idx, count):
 # --- the fluid's view of the boundary: a pass over the fluid particles --------------------------
 
 @nb.njit(nogil=True, fastmath=True, cache=True, error_model="numpy")
-def boundary_sums_range(x, bx, bvol, bnormal, bdepth, origin, inv_cell, dims, strides, cell_start, near, fine_inv,
-                        fine_dims, fine_start, fine_idx, fine_coarse, h, kind, kw, c_adh, max_cand, rec_idx, rec_w,
-                        rec_g, cap, sw_out, gb, bvisc, badh, bcount, k, start, stop):
+def boundary_sums_range(x, B, h, kind, kw, c_adh, max_cand, rec_idx, rec_w, rec_g, cap, sw_out, gb, bvisc, badh,
+                        bcount, k, start, stop):
     """Sums over the boundary neighbours b of the fluid particles i in [start, stop), and their pair records:
 
     sw_out_i = sum_b V_b W_ib, gb_i = sum_b V_b grad W_ib,
@@ -152,7 +151,24 @@ def boundary_sums_range(x, bx, bvol, bnormal, bdepth, origin, inv_cell, dims, st
     velocity -(d_b / d_i) v_i that makes the velocity vanish *on the wall*, d_b its depth
     under the surface and d_i the fluid particle's distance above it, so the relative
     velocity in the viscous term is beta v_i, beta = min(1.5, 1 + d_b / d_i).
+
+    ``B`` is the boundary's static arrays (particles.BoundaryArrays), unpacked by name here.
     """
+    bx = B.x
+    bvol = B.volume
+    bnormal = B.normal
+    bdepth = B.depth
+    origin = B.origin
+    inv_cell = B.inv_cell
+    dims = B.dims
+    strides = B.strides
+    cell_start = B.cell_start
+    near = B.near
+    fine_inv = B.fine_inv
+    fine_dims = B.fine_dims
+    fine_start = B.fine_start
+    fine_idx = B.fine_idx
+    fine_coarse = B.fine_coarse
     dim = x.shape[1]
     ud = U(dim)
     xf = x.reshape(x.size)
@@ -282,7 +298,7 @@ def boundary_sums(x, boundary, pairs, kern, c_adh, bsw, gb, bvisc, badh, bcount)
     region of its own, concatenated after; the pass runs again with larger regions if one overflowed."""
     while True:
         rec_idx, rec_w, rec_g, cap = pairs.records(parallel.threads(), x.shape[1])
-        written = parallel.run_indexed(boundary_sums_range, x.shape[0], x, *boundary.args(), kern.h, kern.kind,
+        written = parallel.run_indexed(boundary_sums_range, x.shape[0], x, boundary.arrays, kern.h, kern.kind,
                                        kern.w_norm, c_adh, boundary.max_candidates, rec_idx, rec_w, rec_g, cap, bsw,
                                        gb, bvisc, badh, bcount)
         if max(written) <= cap:

@@ -528,7 +528,7 @@ class DeltaSPH(ParticleSolver):
         pairs = self.pairs
         while True:
             rec_idx, rec_w, rec_g, cap = pairs.records(parallel.threads(), self.dim)
-            written = parallel.run_indexed(boundary_sums_range, n, state.x, *b.args(), kern.h, kern.kind, kern.w_norm,
+            written = parallel.run_indexed(boundary_sums_range, n, state.x, b.arrays, kern.h, kern.kind, kern.w_norm,
                                            c_adh if beta > 0 else 0.0, b.max_candidates, rec_idx, rec_w, rec_g, cap,
                                            bsw, s.gb, s.bvisc, s.badh, s.bcount)
             if max(written) <= cap:
