@@ -13,6 +13,7 @@ fluid-major; :class:`BoundaryPairs` takes them over and groups them by boundary 
 
 from __future__ import annotations
 
+from collections import namedtuple
 from typing import TYPE_CHECKING
 
 import numba as nb
@@ -62,6 +63,11 @@ def _transpose(fb_start, fb_idx, nb, bf_start, bf_pair, bf_fluid, fill, active):
     return na
 
 
+# The fluid-major pairs (fb_start, fb_idx, fb_g) as one named argument of a Numba pass
+# (solvers/wcsph.py ``_forces_range``): unpacked by name, not matched by position.
+FluidPairs = namedtuple("FluidPairs", ["start", "idx", "g"])
+
+
 class BoundaryPairs:
     """This step's fluid-boundary neighbour pairs, indexed both ways (solver scratch).
 
@@ -100,6 +106,11 @@ class BoundaryPairs:
         self._rec_idx = np.zeros(0, dtype=np.int32)
         self._rec_w = np.zeros(0)
         self._rec_g = np.zeros((0, 3))
+
+    @property
+    def fluid_major(self) -> FluidPairs:
+        """fb_start, fb_idx and fb_g as one :data:`FluidPairs` argument; made on each access, after take."""
+        return FluidPairs(self.fb_start, self.fb_idx, self.fb_g)
 
     @property
     def count(self) -> int:

@@ -82,8 +82,12 @@ def _tait_range(rho, rho0, B, p, start, stop):
 
 @nb.njit(nogil=True, fastmath=True, cache=True, error_model="numpy")
 def _forces_range(x, v, mass, rho, p, nbr, nbr_count, period, h, kind, kw, alpha_visc, cs, wall_visc, xsph,
-                  bx, rho_b, p_b, rho0, fb_start, fb_idx, fb_g, a, corr, start, stop):
-    """a += pressure + artificial viscosity (fluid and boundary); corr = the XSPH velocity correction."""
+                  bx, rho_b, p_b, rho0, FB, a, corr, start, stop):
+    """a += pressure + artificial viscosity (fluid and boundary); corr = the XSPH velocity correction.
+    ``FB`` is the fluid-boundary pairs (pairs.FluidPairs), unpacked by name here."""
+    fb_start = FB.start
+    fb_idx = FB.idx
+    fb_g = FB.g
     dim = x.shape[1]
     xf = x.reshape(x.size)
     vf = v.reshape(v.size)
@@ -251,7 +255,7 @@ class WCSPH(ParticleSolver):
         parts = parallel.run(_forces_range, n, state.x, state.v, state.mass, rho, p, neighbors.nbr,
                              neighbors.nbr_count, self.period, kern.h, kern.kind, kern.w_norm,
                              params.artificial_viscosity, self.sound_speed(params), wall, params.xsph, b.x, data.rho_b,
-                             p_b, params.rest_density, pr.fb_start, pr.fb_idx, pr.fb_g, a, corr)
+                             p_b, params.rest_density, pr.fluid_major, a, corr)
         amax = math.sqrt(max(parts))
         v = self.scratch("v", state.v)
         np.multiply(a, dt, out=v)
