@@ -63,8 +63,10 @@ def _transpose(fb_start, fb_idx, nb, bf_start, bf_pair, bf_fluid, fill, active):
     return na
 
 
-# The fluid-major pairs (fb_start, fb_idx, fb_g) as one named argument of a Numba pass
-# (solvers/wcsph.py ``_forces_range``): unpacked by name, not matched by position.
+# The fluid-major pairs (fb_start, fb_idx, fb_g) as one named argument of a Numba pass (the force
+# passes of solvers/wcsph.py and solvers/fourtakas2019.py, PCISPH's predicted density, the pressure
+# apply physics/sph_passes.py ``pressure_velocity_range``): unpacked by name, not matched by position.
+# DFSPH's divergence solve passes it with g replaced by fb_gn (``_replace``).
 FluidPairs = namedtuple("FluidPairs", ["start", "idx", "g"])
 
 

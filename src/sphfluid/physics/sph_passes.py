@@ -224,7 +224,7 @@ def pair_divergence(i, vf, pair_start, pidx, gf, nd):
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
-def pressure_velocity_range(v, k, kappa, kb, pair_start, pidx, pf, gb, fb_start, fb_idx, fb_g, dt, accumulate,
+def pressure_velocity_range(v, k, kappa, kb, pair_start, pidx, pf, gb, FB, dt, accumulate,
                             dim_tag, start, stop):
     """v_i -= dt (sum_j V_j (k_i + k_j) grad W_ij + sum_b V_b (k_i + k_b) grad W_ib); kappa_i += k_i.
 
@@ -232,14 +232,17 @@ def pressure_velocity_range(v, k, kappa, kb, pair_start, pidx, pf, gb, fb_start,
     (m^2/s^2), with rest volumes V = m / rho0 [BK17 eq. (8) and the one before]: it is the
     gradient of the density constraints of the fluid and of the boundary particles, so a
     projection with it never adds kinetic energy (boundary/particles.py). Reads the pair
-    cache of :func:`density_pass` and the boundary pairs of ``BoundaryPairs``; ``fb_g`` is the
-    gradient the boundary constraints were measured with (DFSPH's divergence solve:
-    ``BoundaryPairs.fb_gn``, along the wall normal; otherwise ``fb_g``), while the fluid
-    particle's own term k_i gb_i keeps the full sum of V_b grad W_ib.
+    cache of :func:`density_pass` and the fluid-major boundary pairs ``FB`` (``BoundaryPairs.fluid_major``,
+    fields start, idx, g, read by name); ``FB.g`` is the gradient the boundary constraints were
+    measured with (DFSPH's divergence solve: ``BoundaryPairs.fb_gn``, along the wall normal;
+    otherwise ``fb_g``), while the fluid particle's own term k_i gb_i keeps the full sum of V_b grad W_ib.
 
     Pair loops index with unsigned integers into flat views, the dimension a compile-time
     constant (``dim_tag``; sphfluid/indexing.py); ``v`` and ``pf`` must be C-contiguous.
     """
+    fb_start = FB.start
+    fb_idx = FB.idx
+    fb_g = FB.g
     nd = dim_tag.ndim if dim_tag.ndim > 1 else dim_tag.shape[0]  # compile-time (indexing.py)
     dim = U(nd)
     vf = v.reshape(v.size)

@@ -416,7 +416,7 @@ class DFSPH(ParticleSolver):
         pr = self.pairs
         cache = sd.data.pairs
         parallel.run(_apply_range, state.n, v, k, kappa, k_b, cache.pair_start, cache.pidx, cache.pf,
-                     sd.data.sums.gb, pr.fb_start, pr.fb_idx, self._bnd_gradient(divergence, sd.constraints)[0], dt,
+                     sd.data.sums.gb, pr.fluid_major._replace(g=self._bnd_gradient(divergence, sd.constraints)[0]), dt,
                      accumulate, self.dim_tag)
 
     def _solve(self, divergence, sd: SolveData, state, params, v, dt, warm, warm_b, warm_divisor, tol, min_iter,

@@ -208,10 +208,14 @@ def _adami_range(active, bf_start, bf_pair, bf_fluid, fb_w, x, bx, rho, p, gvec,
 
 @nb.njit(nogil=True, fastmath=True, cache=True, error_model="numpy")
 def _forces_range(x, v, mass, rho, p, nbr, nbr_count, period, h, kind, kw, c0, alpha, wall_alpha, delta, mu, gvec,
-                  rho0, gamma, c_coh, normals, bx, p_b, rho_b, fb_start, fb_idx, fb_g, a, drho, dim_tag, start, stop):
+                  rho0, gamma, c_coh, normals, bx, p_b, rho_b, FB, a, drho, dim_tag, start, stop):
     """One pair loop for continuity, density diffusion, pressure, artificial and laminar viscosity and,
     with gamma > 0, [AAT13]'s cohesion and curvature (fluid pairs), then the boundary pairs:
-    a += the pair accelerations, drho = D rho / Dt. Returns the largest |a|^2 of the range."""
+    a += the pair accelerations, drho = D rho / Dt. Returns the largest |a|^2 of the range.
+    FB: the fluid-major boundary pairs (``BoundaryPairs.fluid_major``), unpacked by name."""
+    fb_start = FB.start
+    fb_idx = FB.idx
+    fb_g = FB.g
     dim = dim_tag.ndim  # a compile-time constant (sphfluid/indexing.py)
     xf = x.reshape(x.size)
     vf = v.reshape(v.size)
@@ -592,7 +596,7 @@ class DeltaSPH(ParticleSolver):
         parts = parallel.run(_forces_range, n, state.x, state.v, state.mass, state.rho, p, neighbors.nbr,
                              neighbors.nbr_count, self.period, kern.h, kern.kind, kern.w_norm, c0, alpha,
                              alpha * params.boundary_viscosity, params.density_diffusion, mu, g, rho0, gamma, c_coh,
-                             self.normals, b.x, p_b, rho_b, pr.fb_start, pr.fb_idx, pr.fb_g, a, drho,
+                             self.normals, b.x, p_b, rho_b, pr.fluid_major, a, drho,
                              DIM_TAGS[self.dim])
         return p, math.sqrt(max(parts)) if parts else 0.0
 

@@ -73,10 +73,13 @@ def _predict_velocity_range(v, a_np, a_p, dt, v_pred, start, stop):
 
 
 @nb.njit(nogil=True, fastmath=True, cache=True)
-def _predicted_density_range(v_pred, rho, inv_rho0, dt, pair_start, pidx, pf, fb_start, fb_g, scale, err, k, dim_tag,
+def _predicted_density_range(v_pred, rho, inv_rho0, dt, pair_start, pidx, pf, FB, scale, err, k, dim_tag,
                              start, stop):
     """err_i = max(rho*_i / rho0 - 1, 0) with rho*_i / rho0 = rho_i / rho0 + dt (sum_j V_j (v*_i - v*_j) . grad W_ij
-    + sum_b V_b v*_i . grad W_ib) (the continuity equation over the step); k_i += scale err_i."""
+    + sum_b V_b v*_i . grad W_ib) (the continuity equation over the step); k_i += scale err_i.
+    FB: the fluid-major boundary pairs (``BoundaryPairs.fluid_major``); only start and g are read."""
+    fb_start = FB.start
+    fb_g = FB.g
     dim = dim_tag.ndim if dim_tag.ndim > 1 else dim_tag.shape[0]  # compile-time (indexing.py)
     vf = v_pred.reshape(v_pred.size)
     gf = pf.reshape(pf.size)
@@ -167,7 +170,7 @@ class PCISPH(ParticleSolver):
         while it < params.pcisph_max_iterations:
             parallel.run(_predict_velocity_range, n, state.v, a_np, a_p, dt, vp)
             parts = parallel.run(_predicted_density_range, n, vp, rho, inv_rho0, dt, cache.pair_start, cache.pidx,
-                                 cache.pf, pr.fb_start, pr.fb_g, scale, err, k, self.dim_tag)
+                                 cache.pf, pr.fluid_major, scale, err, k, self.dim_tag)
             avg = sum(p[0] for p in parts) / max(n, 1)
             worst = max(p[1] for p in parts)
             it += 1
@@ -177,7 +180,7 @@ class PCISPH(ParticleSolver):
             # a_p = - sum_j V_j (k_i + k_j) grad W_ij - sum_b V_b (k_i + k_b) grad W_ib at x(t)
             a_p[:] = 0.0
             parallel.run(pressure_velocity_range, n, a_p, k, dummy, k_b, cache.pair_start, cache.pidx, cache.pf,
-                         gb, pr.fb_start, pr.fb_idx, pr.fb_g, 1.0, False, self.dim_tag)
+                         gb, pr.fluid_major, 1.0, False, self.dim_tag)
             if it >= MIN_ITERATIONS and avg <= tol:
                 break  # as SPlisHSPlasH: the last correction is applied, the error is the one it corrected
         a = self.scratch("a", state.a)
