@@ -198,7 +198,9 @@ def test_cpu_meter_splits_solver_and_other_threads():
     meter.start(c.clock)
     for _ in range(20):
         c.advance()
-        sum(i * i for i in range(20_000))     # "drawing": main-thread work outside sim.step()
+        # "drawing": main-thread work outside sim.step(), ~10 ms a frame: /proc counts CPU in clock ticks
+        # (10 ms at the usual 100 Hz), so ~1 ms a frame (20 000 squares) could round to nothing
+        sum(i * i for i in range(200_000))
     out = meter.stop(c.clock, 20)
     assert out["cpu_sim_ms"] > 0 and out["cpu_draw_ms"] > 0
     assert c.clock.sim_main_cpu > 0
